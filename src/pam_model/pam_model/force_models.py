@@ -1,0 +1,99 @@
+"""Elastic-force models of the bladder, selectable by name.
+
+A force model maps (muscle parameters, deformed geometry) to two fields:
+
+* ``elastic_force`` E_p [N]: the pressure-free part of the actuation force, F_a = E_p − Γ·P;
+* ``contact_stress`` σ_el(r_o) [Pa]: the elastic part of the radial stress at the outer wall,
+  so that the bladder/braid contact pressure is P − σ_el(r_o).
+
+Register a new model with :func:`register_force_model`; callers select it by name and are
+not touched.
+"""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple, Protocol
+
+import numpy as np
+
+from .geometry import FloatArray, Geometry
+
+
+class MuscleParameters(Protocol):
+    """What a force model reads from a muscle (SI units)."""
+
+    shear_modulus: FloatArray
+    inner_radius: FloatArray
+    outer_radius: FloatArray
+
+
+class ElasticTerms(NamedTuple):
+    """Pressure-free terms of a force model, broadcast like the stretch."""
+
+    elastic_force: FloatArray
+    contact_stress: FloatArray
+
+
+ForceModel = Callable[[MuscleParameters, Geometry], ElasticTerms]
+
+_MODELS: dict[str, ForceModel] = {}
+
+
+def register_force_model(name: str) -> Callable[[ForceModel], ForceModel]:
+    """Decorator registering ``fn(muscle, geometry) -> ElasticTerms`` under ``name``."""
+
+    def add(fn: ForceModel) -> ForceModel:
+        if name in _MODELS:
+            raise ValueError(f"force model {name!r} is already registered")
+        _MODELS[name] = fn
+        return fn
+
+    return add
+
+
+def force_model(name: str) -> ForceModel:
+    """The registered force model called ``name``; ValueError lists the known names."""
+    try:
+        return _MODELS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown force model {name!r}; known models: {', '.join(sorted(_MODELS))}"
+        ) from None
+
+
+def force_model_names() -> list[str]:
+    """Names of all registered force models."""
+    return sorted(_MODELS)
+
+
+@register_force_model("neo_hookean")
+def neo_hookean(muscle: MuscleParameters, geo: Geometry) -> ElasticTerms:
+    """Thick-walled incompressible Neo-Hookean bladder (eqs 12–18, 20–21, closed form).
+
+    With Ψ = (R_o/R_i)² (constant under incompressibility) and ρ = ln(r_o/r_i)::
+
+        σ_el(r_o) = μ/λ [½ ln Ψ − ρ + ½ Φ (1/r_i² − 1/r_o²)]
+        E_p       = Γ σ_el(r_o) + (π μ Φ/λ)(ρ − ½ ln Ψ) + π μ (λ² − 1/λ)(R_o² − R_i²)/λ
+
+    The first term is the braid reaction to the elastic radial stress, the others the axial
+    resultant of the elastic σ_z over the wall (eq 19 re-integrated; see docs/model.md).
+    """
+    mu = muscle.shear_modulus
+    lam = geo.stretch
+    log_psi = 2.0 * np.log(muscle.outer_radius / muscle.inner_radius)
+    rho = 0.5 * np.log(geo.outer_radius_sq / geo.inner_radius_sq)
+    phi = geo.phi
+    contact = (mu / lam) * (
+        0.5 * log_psi - rho + 0.5 * phi * (1.0 / geo.inner_radius_sq - 1.0 / geo.outer_radius_sq)
+    )
+    wall = muscle.outer_radius**2 - muscle.inner_radius**2
+    axial = (np.pi * mu * phi / lam) * (rho - 0.5 * log_psi) + np.pi * mu * (
+        lam * lam - 1.0 / lam
+    ) * wall / lam
+    return ElasticTerms(geo.pressure_gain * contact + axial, contact)
+
+
+@register_force_model("gaylord")
+def gaylord(muscle: MuscleParameters, geo: Geometry) -> ElasticTerms:
+    """Ideal braid, no rubber (Gaylord / Chou–Hannaford): F_a = −Γ·P, E_p = 0."""
+    zero = np.zeros(np.broadcast_shapes(np.shape(geo.stretch), np.shape(muscle.shear_modulus)))
+    return ElasticTerms(zero, zero)

@@ -1,0 +1,87 @@
+"""A planar arm whose every joint is an antagonistic muscle pair: τ = H(q) + V(q) ΔP (eqs 35–38).
+
+Arrays of per-muscle quantities have shape (..., n, 2) with muscle order (right, left);
+units: q [rad], pressures [Pa gauge], forces [N], torques [N·m].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .arm import PlanarArm
+from .geometry import FloatArray
+from .joint import AntagonisticJoint
+from .muscle import Muscle
+
+
+@dataclass(frozen=True)
+class PamManipulator:
+    """``arm`` plus one :class:`AntagonisticJoint` per joint, all muscles evaluated as one bank."""
+
+    arm: PlanarArm
+    joints: Sequence[AntagonisticJoint]
+
+    def __post_init__(self) -> None:
+        joints = tuple(self.joints)
+        if len(joints) != self.arm.dof:
+            raise ValueError(f"the arm has {self.arm.dof} joints but {len(joints)} joint actuators were given")
+        object.__setattr__(self, "joints", joints)
+        n = len(joints)
+        bank = Muscle.stack([m for j in joints for m in (j.right, j.left)], (n, 2))
+        object.__setattr__(self, "_bank", bank)
+        object.__setattr__(self, "_spool", np.array([j.spool_radius for j in joints]))
+        object.__setattr__(self, "_pre", np.array([j.pre_contraction for j in joints], dtype=float))
+        object.__setattr__(self, "_sign", np.array([-1.0, 1.0]))
+
+    @classmethod
+    def paper(cls) -> "PamManipulator":
+        """Two-link arm of Table 2 with Table 1 muscles, r_s = 15 mm, ΔL0 = π r_s."""
+        return cls(PlanarArm.paper(), (AntagonisticJoint(), AntagonisticJoint()))
+
+    @property
+    def dof(self) -> int:
+        """Number of joints n."""
+        return self.arm.dof
+
+    @property
+    def muscles(self) -> Muscle:
+        """All muscles as one bank with parameter arrays of shape (n, 2)."""
+        return self._bank
+
+    @property
+    def spool_radii(self) -> FloatArray:
+        """r_s per joint [m], shape (n,)."""
+        return self._spool
+
+    def with_arm(self, arm: PlanarArm) -> "PamManipulator":
+        """The same actuators on another arm (e.g. with true instead of nominal masses)."""
+        return PamManipulator(arm, self.joints)
+
+    def stretches(self, q: ArrayLike) -> FloatArray:
+        """Muscle stretches λ, shape (..., n, 2): (L − ΔL0 ∓ q r_s)/L."""
+        travel = (np.asarray(q, dtype=float) * self._spool)[..., None] * self._sign
+        length = self._bank.length
+        return (length - self._pre[:, None] + travel) / length
+
+    def gain_and_offset(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(Γ [m²], E_p [N]) of every muscle at q, each of shape (..., n, 2)."""
+        return self._bank.gain_and_offset(self.stretches(q))
+
+    def muscle_forces(self, q: ArrayLike, pressures: ArrayLike) -> FloatArray:
+        """Model forces E_p − Γ P [N] of every muscle at gauge ``pressures`` (..., n, 2) [Pa]."""
+        gain, offset = self.gain_and_offset(q)
+        return offset - gain * np.asarray(pressures, dtype=float)
+
+    def torque_from_forces(self, forces: ArrayLike) -> FloatArray:
+        """Joint torques (F_R − F_L) r_s [N·m], shape (..., n), from forces (..., n, 2) [N]."""
+        f = np.asarray(forces, dtype=float)
+        return (f[..., 0] - f[..., 1]) * self._spool
+
+    def h_and_nu(self, q: ArrayLike, p0: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """H(q) [N·m] and the diagonal of V(q) [N·m/Pa], each (..., n), for initial pressures p0 (n, 2) [Pa]."""
+        gain, offset = self.gain_and_offset(q)
+        held = offset - gain * np.asarray(p0, dtype=float)
+        return self.torque_from_forces(held), -(gain[..., 0] + gain[..., 1]) * self._spool
