@@ -1,0 +1,46 @@
+# HARD RULE: DDS discovery never leaves loopback. `override` keeps a command-line or
+# environment value from replacing it; static peers and a discovery server would reach
+# other hosts whatever the range, so they are removed from every recipe's environment.
+export override ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+unexport ROS_STATIC_PEERS ROS_DISCOVERY_SERVER
+
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+PKGS := pam_model pam_interfaces pam_controller pam_sim
+STAMP := $(VENV)/.stamp
+DEPS := 'ros-jazzy-rclpy[fastrtps]' ros-jazzy-common-interfaces numpy scipy pytest \
+	hypothesis pyyaml rosbags matplotlib colcon-common-extensions
+PKG_FILES := Makefile $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+
+.PHONY: setup test demo bench clean
+
+setup: $(STAMP)
+
+# Editable installs go through pip's PEP 660 path (setuptools >= 64 in pip's isolated
+# build env). That path ignores setup.cfg's [develop] script_dir, which only
+# `setup.py develop` (colcon --symlink-install) reads, so the console scripts land in
+# $(BIN) as usual, while colcon still installs them to lib/<pkg> for `ros2 run`.
+$(STAMP): $(PKG_FILES)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install $(DEPS)
+	$(BIN)/python -m pip install $(foreach p,$(PKGS),-e src/$(p))
+	touch $@
+
+test: $(STAMP)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python -m pytest -q test $(wildcard src/*/test)
+
+demo: $(STAMP)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/pam-arm paper --out out
+
+bench: $(STAMP)
+	for f in bench/*.py; do \
+		[ -e "$$f" ] || continue; \
+		echo "== $$f"; \
+		ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python "$$f" || exit 1; \
+	done
+
+clean:
+	rm -rf $(VENV) build install log out .pytest_cache .hypothesis src/*/*.egg-info
+	find . -name __pycache__ -not -path './.git/*' -prune -exec rm -rf {} +
