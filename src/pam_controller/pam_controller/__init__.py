@@ -1,0 +1,33 @@
+"""pam_controller: AFFTSMC and ABFTSMC control laws for PAM arms (no ROS in the laws)."""
+from .abftsmc import ABFTSMC
+from .afftsmc import AFFTSMC
+from .gains import Gains
+from .nominal import NominalModel
+from .sliding_mode import ControlOutput, Reference, SlidingModeController
+from .valves import PressureCommand, PressureLimits, muscle_pressures
+
+CONTROLLERS = {cls.name: cls for cls in (AFFTSMC, ABFTSMC)}
+
+
+def make_controller(name: str, model: NominalModel, gains: Gains | None = None) -> SlidingModeController:
+    """Controller by name ('afftsmc' | 'abftsmc'); ValueError lists the known names."""
+    try:
+        return CONTROLLERS[name](model, gains)
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}") from None
+
+
+__all__ = [
+    "ABFTSMC",
+    "AFFTSMC",
+    "CONTROLLERS",
+    "ControlOutput",
+    "Gains",
+    "NominalModel",
+    "PressureCommand",
+    "PressureLimits",
+    "Reference",
+    "SlidingModeController",
+    "make_controller",
+    "muscle_pressures",
+]

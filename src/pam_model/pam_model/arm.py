@@ -113,10 +113,20 @@ class PlanarArm:
         """Gravity torque G(q) [N·m], shape (..., n); zero at the hanging pose q = 0."""
         return (self.gravity * self._wg * np.sin(self._absolute(q))) @ self._s
 
+    def dynamics(self, q: ArrayLike, qd: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(M(q) [kg·m²], C(q, q̇) q̇ + G(q) [N·m]) from one evaluation of the trigonometry."""
+        th = self._absolute(q)
+        om = self._absolute(qd)
+        diff = th[..., :, None] - th[..., None, :]
+        m_abs = self._w * np.cos(diff) + np.diag(self._j)
+        c_abs = np.einsum("...ab,...b->...a", self._w * np.sin(diff), om * om)
+        bias = (c_abs + self.gravity * self._wg * np.sin(th)) @ self._s
+        return self._s.T @ m_abs @ self._s, bias
+
     def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> FloatArray:
         """q̈ = M⁻¹ (τ − C q̇ − G) [rad/s²] for applied joint torques τ [N·m]."""
-        rhs = np.asarray(tau, dtype=float) - self.coriolis(q, qd) - self.gravity_torque(q)
-        return np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0]
+        mass, bias = self.dynamics(q, qd)
+        return np.linalg.solve(mass, (np.asarray(tau, dtype=float) - bias)[..., None])[..., 0]
 
     def kinetic_energy(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:
         """½ q̇ᵀ M q̇ [J]."""

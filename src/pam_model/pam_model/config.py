@@ -93,6 +93,17 @@ def read_list(data: Any, where: str, min_items: int = 1) -> list[Any]:
     return data
 
 
+def read_vector(value: Any, n: int, where: str) -> list[float]:
+    """``value`` as a list of n finite numbers (a scalar is repeated n times); ConfigError otherwise."""
+    items = value if isinstance(value, (list, tuple)) else [value] * n
+    ok = len(items) == n and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in items
+    )
+    if not ok:
+        raise ConfigError(f"{where}: expected {n} finite number(s), got {value!r}")
+    return [float(x) for x in items]
+
+
 MUSCLE_FIELDS = (
     Field("shear_modulus_pa", 217.3e3, 0.0, 1e9),
     Field("inner_radius_m", 2.7e-3, 0.0, 0.1, low_open=True),

@@ -24,6 +24,10 @@ class MuscleParameters(Protocol):
     shear_modulus: FloatArray
     inner_radius: FloatArray
     outer_radius: FloatArray
+    log_psi: FloatArray
+    """ln Ψ = 2 ln(R_o/R_i)."""
+    wall_area_factor: FloatArray
+    """R_o² − R_i² [m²]."""
 
 
 class ElasticTerms(NamedTuple):
@@ -79,13 +83,13 @@ def neo_hookean(muscle: MuscleParameters, geo: Geometry) -> ElasticTerms:
     """
     mu = muscle.shear_modulus
     lam = geo.stretch
-    log_psi = 2.0 * np.log(muscle.outer_radius / muscle.inner_radius)
+    log_psi = muscle.log_psi
     rho = 0.5 * np.log(geo.outer_radius_sq / geo.inner_radius_sq)
     phi = geo.phi
     contact = (mu / lam) * (
         0.5 * log_psi - rho + 0.5 * phi * (1.0 / geo.inner_radius_sq - 1.0 / geo.outer_radius_sq)
     )
-    wall = muscle.outer_radius**2 - muscle.inner_radius**2
+    wall = muscle.wall_area_factor
     axial = (np.pi * mu * phi / lam) * (rho - 0.5 * log_psi) + np.pi * mu * (
         lam * lam - 1.0 / lam
     ) * wall / lam

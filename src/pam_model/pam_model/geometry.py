@@ -59,15 +59,14 @@ def deformed(
     stretch: ArrayLike,
     length: ArrayLike,
     outer_radius: ArrayLike,
-    inner_radius: ArrayLike,
+    wall: ArrayLike,
     n_turns: ArrayLike,
 ) -> Geometry:
-    """Geometry at stretch λ for rest length L, rest radii R_o, R_i [m] and n braid turns."""
+    """Geometry at stretch λ for rest length L [m], rest outer radius R_o [m], wall factor
+    R_o² − R_i² [m²] and n braid turns."""
     lam = np.asarray(stretch, dtype=float)
-    length = np.asarray(length, dtype=float)
-    ro0_sq = np.asarray(outer_radius, dtype=float) ** 2
-    wall = ro0_sq - np.asarray(inner_radius, dtype=float) ** 2
-    two_pi_n_sq = (2.0 * np.pi * np.asarray(n_turns, dtype=float)) ** 2
+    ro0_sq = np.square(outer_radius)
+    two_pi_n_sq = np.square(2.0 * np.pi * np.asarray(n_turns))
     l = lam * length
     # b² − l² = L²(1 − λ²) + (2π n R_o)²  (eq 11), written to keep full precision near λ = 1
     ro_sq = (length**2 * (1.0 - lam * lam) + two_pi_n_sq * ro0_sq) / two_pi_n_sq

@@ -83,6 +83,8 @@ class Muscle:
     stretch_min: float = field(init=False, repr=False, compare=False)
     stretch_max: float = field(init=False, repr=False, compare=False)
     _model: Any = field(init=False, repr=False, compare=False)
+    _wall: Any = field(init=False, repr=False, compare=False)
+    log_psi: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         _positive("shear_modulus", self.shear_modulus, allow_zero=True)
@@ -100,6 +102,8 @@ class Muscle:
         object.__setattr__(self, "turns", n)
         object.__setattr__(self, "stretch_min", limits[0])
         object.__setattr__(self, "stretch_max", limits[1])
+        object.__setattr__(self, "_wall", ro**2 - ri**2)
+        object.__setattr__(self, "log_psi", 2.0 * np.log(ro / ri))
 
     @classmethod
     def paper(cls) -> "Muscle":
@@ -130,18 +134,24 @@ class Muscle:
     def geometry(self, stretch: ArrayLike) -> Geometry:
         """Deformed geometry at ``stretch``; ValueError outside the geometric limits."""
         lam = np.asarray(stretch, dtype=float)
-        if np.any(~((lam > self.stretch_min) & (lam < self.stretch_max))):
-            bad = lam[~((lam > self.stretch_min) & (lam < self.stretch_max))]
+        inside = (lam > self.stretch_min) & (lam < self.stretch_max)
+        if not inside.all():
+            bad = np.broadcast_to(lam, inside.shape)[~inside]
             raise ValueError(
                 f"stretch {bad.ravel()[:3]} outside the geometric limits "
                 f"({np.min(self.stretch_min):.4f}, {np.max(self.stretch_max):.4f}) of this muscle"
             )
-        return geom.deformed(lam, self.length, self.outer_radius, self.inner_radius, self.turns)
+        return geom.deformed(lam, self.length, self.outer_radius, self._wall, self.turns)
 
     def braid_angle_at(self, stretch: ArrayLike) -> FloatArray:
         """Braid angle from the muscle axis, θ = atan(2π n r_o / l) [rad] (θ0 = π/2 − α0)."""
         g = self.geometry(stretch)
         return np.arctan2(2.0 * np.pi * self.turns * g.outer_radius, g.length)
+
+    @property
+    def wall_area_factor(self) -> FloatArray:
+        """R_o² − R_i² [m²] (the wall's cross-section divided by π)."""
+        return self._wall
 
     def max_contraction(self) -> FloatArray:
         """Contraction 1 − λ at which Γ = 0 (braid at 54.74°): the end of the pulling range."""

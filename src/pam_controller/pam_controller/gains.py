@@ -1,0 +1,91 @@
+"""Validated sliding-mode gains shared by AFFTSMC and ABFTSMC.
+
+Per-joint gains (c1, c2, k, rho, gamma0) may be scalars or arrays broadcasting against the
+joint axis (shape (n,) or (..., n) for a batch of runs); exponents and φ_c are scalars or
+arrays of the same kind. Units: e in rad, s in rad/s, γ in rad/s².
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+from pam_model.config import ConfigError, Field, read_section
+
+GAIN_FIELDS = (
+    Field("c1", 20.0, 0.0, None, low_open=True),
+    Field("c2", 1.0, 0.0, None, low_open=True),
+    Field("k1", 1.4, 1.0, None, low_open=True),
+    Field("k2", 0.6, 0.0, 1.0, low_open=True, high_open=True),
+    Field("k", 6.0, 0.0, None, low_open=True),
+    Field("rho", 30.0, 0.0, None, low_open=True),
+    Field("phi_c", 0.01, 0.0, None, low_open=True),
+    Field("gamma0", 0.0, 0.0, None),
+    Field("e_reg", 1e-4, 0.0, 1.0, low_open=True),
+)
+_FIELD = {f.key: f for f in GAIN_FIELDS}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Sliding-mode gains (paper, Section 5: c1 = 20, c2 = 1, k1 = 1.4, k2 = 0.6, k = 6, ρ = 30, φ_c = 0.01).
+
+    Parameters
+    ----------
+    c1, c2 : surface coefficients [1/s·rad^(1−k)], > 0.
+    k1, k2 : surface exponents, k1 > 1 and 0 < k2 < 1.
+    k : linear reaching gain [1/s], > 0.
+    rho : adaptation rate of γ̇ = ρ|s| [rad/s² per rad/s · 1/s], > 0.
+    phi_c : boundary layer of tanh(s/φ_c) replacing sign(s) [rad/s], > 0.
+    gamma0 : initial adaptive gain γ(0) [rad/s²], ≥ 0 (the paper is silent; default 0).
+    e_reg : regularisation ε [rad] of |e|^(k2−1) → (e² + ε²)^((k2−1)/2), > 0.
+    """
+
+    c1: Any = 20.0
+    c2: Any = 1.0
+    k1: Any = 1.4
+    k2: Any = 0.6
+    k: Any = 6.0
+    rho: Any = 30.0
+    phi_c: Any = 0.01
+    gamma0: Any = 0.0
+    e_reg: Any = 1e-4
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = np.asarray(getattr(self, f.name), dtype=float)
+            spec = _FIELD[f.name]
+            for x in np.ravel(value):
+                try:
+                    spec.check(float(x), f"gains.{f.name}")
+                except ConfigError as exc:
+                    raise ValueError(str(exc)) from None
+            object.__setattr__(self, f.name, value)
+
+    @classmethod
+    def paper(cls) -> "Gains":
+        """The gains of Section 5 with γ(0) = 0."""
+        return cls()
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, where: str = "controller.gains") -> "Gains":
+        """Gains from a config mapping; per-joint lists are allowed for c1, c2, k, rho, gamma0."""
+        data = dict(data or {})
+        lists = {key: data.pop(key) for key in list(data) if isinstance(data[key], (list, tuple))}
+        values = read_section(data, GAIN_FIELDS, where)
+        for key, items in lists.items():
+            if key not in _FIELD:
+                raise ConfigError(f"{where}: unknown key {key}")
+            values[key] = [_FIELD[key].check(x, f"{where}.{key}[{i}]") for i, x in enumerate(items)]
+        return cls(**values)
+
+    def replace(self, **changes: Any) -> "Gains":
+        """A copy with ``changes`` applied (validated)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return Gains(**values)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-Python view (lists for arrays) for YAML/JSON output."""
+        return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in fields(self)}

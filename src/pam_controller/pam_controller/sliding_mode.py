@@ -1,0 +1,122 @@
+"""Common machinery of the adaptive sliding-mode controllers.
+
+A law defines its sliding surface s(e, ė) and the joint acceleration it asks for; this base
+turns that into ΔP through the nominal model, adapts γ̇ = ρ|s| (eq 47), and runs either inside
+an ODE (:meth:`control` with γ as a state, :meth:`gamma_rate`) or per sample (:meth:`step`,
+forward-Euler update of γ over the sample period). Arrays broadcast over leading batch axes.
+Units: e [rad], ė and s [rad/s], γ [rad/s²], ΔP [Pa], time [s].
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pam_model.geometry import FloatArray
+
+from .gains import Gains
+from .nominal import NominalModel
+
+#: Above this discrete loop gain T_s·(k + γ/φ_c) the sampled boundary layer oscillates;
+#: at 2 the sampled loop ṡ = −(k + γ/φ_c) s loses stability (forward-Euler limit).
+CHATTER_LOOP_GAIN = 1.0
+
+
+class Reference(NamedTuple):
+    """Desired joint trajectory sample: q_d [rad], q̇_d [rad/s], q̈_d [rad/s²], each (..., n)."""
+
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One evaluation of a control law."""
+
+    dp: FloatArray
+    """Pressure change ΔP per joint [Pa]; muscles get P0 ± ΔP."""
+    error: FloatArray
+    """Tracking error e = q − q_d [rad]."""
+    surface: FloatArray
+    """Sliding variable s [rad/s]."""
+    gamma: FloatArray
+    """Adaptive switching gain γ used for this output [rad/s²]."""
+    loop_gain: FloatArray
+    """Discrete loop gain T_s·(k + γ/φ_c) per joint (0 in continuous time)."""
+
+    @property
+    def chatter_risk(self) -> FloatArray:
+        """True where the sampled boundary-layer loop is at risk of chattering (see CHATTER_LOOP_GAIN)."""
+        return self.loop_gain > CHATTER_LOOP_GAIN
+
+
+class SlidingModeController(ABC):
+    """Adaptive fast-terminal sliding-mode controller on a nominal PAM-arm model."""
+
+    #: Short name used in configs and results ('afftsmc', 'abftsmc').
+    name: str = ""
+
+    def __init__(self, model: NominalModel, gains: Gains | None = None) -> None:
+        self.model = model
+        self.gains = gains if gains is not None else Gains.paper()
+        self.gamma = self.initial_gamma()
+
+    def initial_gamma(self) -> FloatArray:
+        """γ(0) broadcast to the joint axis [rad/s²]."""
+        return np.broadcast_to(self.gains.gamma0, np.broadcast_shapes(np.shape(self.gains.gamma0), (self.model.dof,))).copy()
+
+    def reset(self) -> None:
+        """Restart adaptation from γ(0)."""
+        self.gamma = self.initial_gamma()
+
+    def set_gains(self, gains: Gains) -> None:
+        """Swap gains at run time; the adaptive state γ is kept."""
+        self.gains = gains
+
+    # -- the law ------------------------------------------------------------------------
+    def _power_terms(self, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(|e|^k2 sign e, regularised k2 |e|^(k2−1)) for the terminal term of the surface."""
+        g = self.gains
+        abs_e = np.abs(e)
+        power = np.power(abs_e, g.k2) * np.sign(e)
+        slope = g.k2 * np.power(e * e + g.e_reg * g.e_reg, 0.5 * (g.k2 - 1.0))
+        return power, slope
+
+    def _switching(self, s: FloatArray, gamma: FloatArray) -> FloatArray:
+        """γ ⊙ tanh(s/φ_c), the smoothed γ sign(s) [rad/s²]."""
+        return gamma * np.tanh(s / self.gains.phi_c)
+
+    @abstractmethod
+    def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
+        """Sliding variable s(e, ė) [rad/s]."""
+
+    @abstractmethod
+    def acceleration(self, e: FloatArray, ed: FloatArray, s: FloatArray, ref: Reference, gamma: FloatArray) -> FloatArray:
+        """Joint acceleration the law asks of the nominal model [rad/s²]."""
+
+    def control(self, q: ArrayLike, qd: ArrayLike, ref: Reference, gamma: ArrayLike, dt: float = 0.0) -> ControlOutput:
+        """ΔP for measured q [rad], q̇ [rad/s], reference ``ref`` and adaptive gain γ (no state change)."""
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        gamma = np.asarray(gamma, dtype=float)
+        e = q - ref.q
+        ed = qd - ref.qd
+        s = self.surface(e, ed)
+        accel = self.acceleration(e, ed, s, ref, gamma)
+        dp = self.model.pressure_for_acceleration(q, qd, accel)
+        loop = dt * (self.gains.k + gamma / self.gains.phi_c)
+        return ControlOutput(dp, e, s, gamma, np.broadcast_to(loop, np.shape(s)))
+
+    def gamma_rate(self, s: ArrayLike) -> FloatArray:
+        """γ̇ = ρ|s| (eq 47) [rad/s³]."""
+        return self.gains.rho * np.abs(s)
+
+    def step(self, q: ArrayLike, qd: ArrayLike, ref: Reference, dt: float) -> ControlOutput:
+        """Sampled-data use: output with the current γ, then advance γ by ρ|s|·dt."""
+        out = self.control(q, qd, ref, self.gamma, dt)
+        self.gamma = self.gamma + self.gamma_rate(out.surface) * dt
+        return out

@@ -1,0 +1,157 @@
+"""The simulated PAM arm: true masses, true muscles, actuator limits and disturbance.
+
+State x = [q (n), q̇ (n)] or, with a pressure lag, [q, q̇, P (2n)] (muscle order right, left
+per joint). Every array may carry leading batch axes (..., ·): one Plant then simulates many
+runs at once, each with its own mass factor and actuator bounds. Units: rad, rad/s, Pa gauge,
+N, N·m, s.
+
+Actuator modes
+--------------
+``ideal``     the paper's assumption: any commanded pressure and any model force is applied.
+``physical``  gauge pressure in [0, p_max] (valves vent to atmosphere, supply limit), a muscle
+              force never negative (a slack muscle pulls nothing), optional first-order lag τ_p.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Optional, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pam_model.geometry import FloatArray
+from pam_model.manipulator import PamManipulator
+
+ACTUATOR_MODES = ("ideal", "physical")
+
+
+@dataclass(frozen=True)
+class Actuators:
+    """Valve/muscle behaviour: ``mode`` (see module doc), ``p_max`` [Pa gauge], ``lag_s`` τ_p [s] (0 = none)."""
+
+    mode: str = "ideal"
+    p_max: float = 800e3
+    lag_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ACTUATOR_MODES:
+            raise ValueError(f"actuator mode must be one of {ACTUATOR_MODES}, got {self.mode!r}")
+        if not (np.isfinite(self.p_max) and self.p_max > 0.0):
+            raise ValueError(f"actuator p_max must be > 0 Pa, got {self.p_max!r}")
+        if not (np.isfinite(self.lag_s) and self.lag_s >= 0.0):
+            raise ValueError(f"actuator lag_s must be ≥ 0 s, got {self.lag_s!r}")
+
+    def bounds(self) -> tuple[float, float, float]:
+        """(lowest pressure, highest pressure [Pa], lowest force [N]) this mode applies."""
+        if self.mode == "ideal":
+            return -np.inf, np.inf, -np.inf
+        return 0.0, self.p_max, 0.0
+
+
+class Applied(NamedTuple):
+    """What the actuators really apply, per muscle (..., n, 2)."""
+
+    pressures: FloatArray
+    """Gauge pressures [Pa]."""
+    forces: FloatArray
+    """Muscle forces [N] (model force, floored at 0 in physical mode)."""
+    model_forces: FloatArray
+    """E_p − Γ P before the slack floor [N] (negative = the model asks a muscle to push)."""
+
+
+Disturbance = Callable[[float], FloatArray]
+
+
+class Plant:
+    """The true PAM arm.
+
+    Parameters
+    ----------
+    manipulator : PamManipulator
+        Nominal arm and muscles; the true arm has every mass and inertia × ``mass_factor``
+        (so M, C and G scale by it exactly).
+    actuators : Actuators or sequence of Actuators
+        One for all runs, or one per run of a batch (same ``lag_s`` for all).
+    disturbance : callable t -> τ_d [N·m], optional
+    mass_factor : float or array (...,)
+        True mass / nominal mass (the paper: 10 % error; default 1.1).
+    """
+
+    def __init__(
+        self,
+        manipulator: PamManipulator,
+        actuators: Actuators | Sequence[Actuators] = Actuators(),
+        disturbance: Optional[Disturbance] = None,
+        mass_factor: ArrayLike = 1.1,
+    ) -> None:
+        self.manipulator = manipulator
+        self.n = manipulator.dof
+        acts = [actuators] if isinstance(actuators, Actuators) else list(actuators)
+        lags = {a.lag_s for a in acts}
+        if len(lags) != 1:
+            raise ValueError(f"all runs of a batch need the same pressure lag, got {sorted(lags)}")
+        self.lag_s = lags.pop()
+        self.modes = [a.mode for a in acts]
+        bounds = np.array([a.bounds() for a in acts])  # (runs, 3)
+        shape = (-1, 1, 1) if len(acts) > 1 else (1, 1)
+        self._p_lo, self._p_hi, self._f_lo = (bounds[:, i].reshape(shape) for i in range(3))
+        factor = np.asarray(mass_factor, dtype=float)
+        if np.any(~np.isfinite(factor) | (factor <= 0.0)):
+            raise ValueError(f"mass_factor must be > 0, got {mass_factor!r}")
+        self.mass_factor = factor
+        self._factor = factor[..., None]
+        self.disturbance = disturbance
+
+    @property
+    def state_size(self) -> int:
+        """Length of the state vector: 2n, or 4n with a pressure lag."""
+        return 4 * self.n if self.lag_s > 0.0 else 2 * self.n
+
+    def initial_state(self, q0: ArrayLike, qd0: ArrayLike, p0: ArrayLike) -> FloatArray:
+        """State at rest pose q0 [rad], velocity q̇0 [rad/s], muscle pressures p0 (n, 2) [Pa] (lag only)."""
+        q0 = np.asarray(q0, dtype=float)
+        parts = [q0, np.broadcast_to(qd0, q0.shape)]
+        if self.lag_s > 0.0:
+            p = np.broadcast_to(np.asarray(p0, dtype=float), q0.shape + (2,))
+            parts.append(p.reshape(q0.shape[:-1] + (2 * self.n,)))
+        return np.concatenate([np.asarray(p, dtype=float) for p in parts], axis=-1)
+
+    def split(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, Optional[FloatArray]]:
+        """(q, q̇, pressure state (..., n, 2) or None) from a state vector."""
+        x = np.asarray(x, dtype=float)
+        n = self.n
+        p = x[..., 2 * n:].reshape(x.shape[:-1] + (n, 2)) if self.lag_s > 0.0 else None
+        return x[..., :n], x[..., n:2 * n], p
+
+    def valve_pressures(self, command: ArrayLike) -> FloatArray:
+        """Commanded pressures (..., n, 2) [Pa] limited to what the valves can hold."""
+        return np.clip(np.asarray(command, dtype=float), self._p_lo, self._p_hi)
+
+    def applied(self, x: ArrayLike, command: ArrayLike) -> Applied:
+        """Pressures and forces acting at state x under the held ``command`` (..., n, 2) [Pa]."""
+        q, _, p_state = self.split(x)
+        pressures = self.valve_pressures(command if p_state is None else p_state)
+        model = self.manipulator.muscle_forces(q, pressures)
+        return Applied(pressures, np.maximum(model, self._f_lo), model)
+
+    def derivative(self, t: float, x: ArrayLike, command: ArrayLike) -> FloatArray:
+        """ẋ at time t [s] for state x and held pressure ``command`` (..., n, 2) [Pa]."""
+        q, qd, p_state = self.split(x)
+        arm = self.manipulator.arm
+        act = self.applied(x, command)
+        tau = self.manipulator.torque_from_forces(act.forces)
+        if self.disturbance is not None:
+            tau = tau + self.disturbance(t)
+        mass, bias = arm.dynamics(q, qd)
+        qdd = np.linalg.solve(self._factor[..., None] * mass, (tau - self._factor * bias)[..., None])[..., 0]
+        parts = [qd, qdd]
+        if p_state is not None:
+            target = self.valve_pressures(command)
+            parts.append(((target - p_state) / self.lag_s).reshape(q.shape[:-1] + (2 * self.n,)))
+        return np.concatenate(parts, axis=-1)
+
+    def energy(self, x: ArrayLike) -> FloatArray:
+        """Mechanical energy of the true arm (kinetic + gravitational) [J]."""
+        q, qd, _ = self.split(x)
+        arm = self.manipulator.arm
+        return self.mass_factor * (arm.kinetic_energy(q, qd) + arm.potential_energy(q))

@@ -1,0 +1,193 @@
+"""Closed-loop simulation of a controller on the plant, continuous-time or sampled-data.
+
+``continuous``  the control law runs inside the ODE (γ is part of the state); scipy's DOP853
+                with tight tolerances; signals are sampled at ``rate_hz`` for metrics.
+``sampled``     the controller runs every 1/rate_hz s, its pressure command is held (ZOH) and
+                the plant is integrated between samples by ``substeps`` classical RK4 steps.
+
+Both accept batched plants/controllers (leading axes on q0); signals are stored time-major.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from pam_controller.sliding_mode import Reference, SlidingModeController
+from pam_controller.valves import PressureLimits, muscle_pressures
+
+from .plant import Plant
+from .reference import ReferenceTrajectory
+
+SCHEMES = ("continuous", "sampled")
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """How to integrate: ``duration_s`` [s], ``scheme``, control/output ``rate_hz``, RK4
+    ``substeps`` per sample (sampled), and ``rtol``/``atol`` (continuous)."""
+
+    duration_s: float = 10.0
+    scheme: str = "sampled"
+    rate_hz: float = 1000.0
+    substeps: int = 1
+    rtol: float = 1e-9
+    atol: float = 1e-11
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s must be > 0, got {self.duration_s!r}")
+        if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz!r}")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f"substeps must be a whole number ≥ 1, got {self.substeps!r}")
+
+    @property
+    def period(self) -> float:
+        """Sample period T_s [s]."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def samples(self) -> int:
+        """Number of control periods in the run."""
+        return int(round(self.duration_s * self.rate_hz))
+
+
+@dataclass
+class SimResult:
+    """Signals of one (or a batch of) closed-loop run(s), time-major: shape (K, ..., n[, 2])."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    error: np.ndarray
+    surface: np.ndarray
+    gamma: np.ndarray
+    dp: np.ndarray
+    p_cmd: np.ndarray
+    clipped: np.ndarray
+    p_applied: np.ndarray
+    force: np.ndarray
+    model_force: np.ndarray
+    loop_gain: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def rk4(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, h: float, steps: int) -> np.ndarray:
+    """``steps`` classical Runge–Kutta steps of size h/steps from (t, x)."""
+    dt = h / steps
+    for i in range(steps):
+        ti = t + i * dt
+        k1 = f(ti, x)
+        k2 = f(ti + 0.5 * dt, x + 0.5 * dt * k1)
+        k3 = f(ti + 0.5 * dt, x + 0.5 * dt * k2)
+        k4 = f(ti + dt, x + dt * k3)
+        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+class _Recorder:
+    """Collects per-sample signals into preallocated time-major arrays."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.data: dict[str, np.ndarray] = {}
+
+    def put(self, i: int, **signals: np.ndarray) -> None:
+        for name, value in signals.items():
+            value = np.asarray(value)
+            if name not in self.data:
+                self.data[name] = np.empty((self.k,) + value.shape, dtype=value.dtype)
+            self.data[name][i] = value
+
+
+def simulate(
+    plant: Plant,
+    controller: SlidingModeController,
+    reference: ReferenceTrajectory,
+    q0: np.ndarray,
+    qd0: np.ndarray | float = 0.0,
+    settings: SimSettings = SimSettings(),
+    limits: PressureLimits = PressureLimits(),
+    progress: Optional[Callable[[float], None]] = None,
+) -> SimResult:
+    """Run ``controller`` on ``plant`` tracking ``reference`` from rest state (q0, q̇0).
+
+    ``limits`` are the controller's own valve-command limits (none in the paper); the plant
+    applies its actuator mode on top. ``progress(fraction)`` is called now and then.
+    """
+    p0 = controller.model.p0
+    q0 = np.asarray(q0, dtype=float)
+    x0 = plant.initial_state(q0, qd0, p0)
+    controller.gamma = np.broadcast_to(controller.initial_gamma(), q0.shape).copy()
+    dt = settings.period
+    k = settings.samples + 1
+    rec = _Recorder(k)
+    wall = time.perf_counter()
+
+    def record(i: int, t: float, x: np.ndarray, ref: Reference, out: Any, cmd: Any) -> None:
+        q, qd, _ = plant.split(x)
+        act = plant.applied(x, cmd.pressures)
+        rec.put(
+            i, t=np.float64(t), q=q, qd=qd, q_ref=np.broadcast_to(ref.q, q.shape), qd_ref=np.broadcast_to(ref.qd, q.shape),
+            error=out.error, surface=out.surface, gamma=out.gamma, dp=out.dp, p_cmd=cmd.pressures,
+            clipped=cmd.clipped, p_applied=act.pressures, force=act.forces, model_force=act.model_forces,
+            loop_gain=out.loop_gain,
+        )
+
+    if settings.scheme == "sampled":
+        x = x0
+        for i in range(k):
+            t = i * dt
+            q, qd, _ = plant.split(x)
+            ref = reference(t)
+            out = controller.step(q, qd, ref, dt)
+            cmd = muscle_pressures(out.dp, p0, limits)
+            record(i, t, x, ref, out, cmd)
+            if i + 1 < k:
+                x = rk4(lambda tt, xx: plant.derivative(tt, xx, cmd.pressures), t, x, dt, settings.substeps)
+            if progress is not None and i % 1000 == 0:
+                progress(i / (k - 1))
+    else:
+        shape = x0.shape
+        nx = x0.size
+
+        def rhs(t: float, y: np.ndarray) -> np.ndarray:
+            x = y[:nx].reshape(shape)
+            gamma = y[nx:].reshape(controller.gamma.shape)
+            q, qd, _ = plant.split(x)
+            out = controller.control(q, qd, reference(t), gamma)
+            cmd = muscle_pressures(out.dp, p0, limits)
+            return np.concatenate([plant.derivative(t, x, cmd.pressures).ravel(), controller.gamma_rate(out.surface).ravel()])
+
+        t_eval = np.arange(k) * dt
+        y0 = np.concatenate([x0.ravel(), controller.gamma.ravel()])
+        sol = solve_ivp(rhs, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=settings.rtol, atol=settings.atol)
+        if not sol.success:
+            raise RuntimeError(f"continuous simulation failed: {sol.message}")
+        for i, t in enumerate(sol.t):
+            x = sol.y[:nx, i].reshape(shape)
+            gamma = sol.y[nx:, i].reshape(controller.gamma.shape)
+            q, qd, _ = plant.split(x)
+            ref = reference(t)
+            out = controller.control(q, qd, ref, gamma)
+            record(i, t, x, ref, out, muscle_pressures(out.dp, p0, limits))
+        controller.gamma = sol.y[nx:, -1].reshape(controller.gamma.shape)
+    if progress is not None:
+        progress(1.0)
+    meta = {
+        "controller": controller.name,
+        "scheme": settings.scheme,
+        "rate_hz": settings.rate_hz,
+        "duration_s": settings.duration_s,
+        "actuator_mode": plant.modes if len(plant.modes) > 1 else plant.modes[0],
+        "wall_s": time.perf_counter() - wall,
+    }
+    return SimResult(**rec.data, meta=meta)
