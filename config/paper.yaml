@@ -18,3 +18,41 @@ arm:                         # Table 2 (nominal values; "200 g" for L is read as
 joints:                      # one antagonistic pair per joint, muscle order (right, left)
   - {spool_radius_m: 0.015}  # pre_contraction_m defaults to π r_s (Section 3.1)
   - {spool_radius_m: 0.015}
+
+controller:
+  type: afftsmc              # afftsmc (the paper's) | abftsmc (comparison, reconstructed)
+  p0_pa: 350000.0            # P0 of eq (31), every muscle; or [[P0_R1, P0_L1], [P0_R2, P0_L2]]
+  p_min_pa: null             # command limits; null = none (the paper's ideal reproduction)
+  p_max_pa: null
+  gains:                     # Section 5 ("tuned by trial and error")
+    c1: 20.0
+    c2: 1.0
+    k1: 1.4
+    k2: 0.6
+    k: 6.0
+    rho: 30.0
+    phi_c: 0.01              # boundary layer of tanh(s/φ_c)
+    gamma0: 0.0              # γ(0): not stated in the paper
+    e_reg: 0.0001            # ε of (e² + ε²)^((k2−1)/2) replacing the singular |e|^(k2−1) [rad]
+
+plant:                       # the "true" system
+  mass_factor: 1.1           # true/nominal link mass (paper: a 10 % difference, sign not stated)
+  actuator_mode: ideal       # ideal (paper's assumption) | physical (0 ≤ P ≤ p_max, no pushing)
+  p_max_pa: 800000.0         # supply limit in physical mode
+  pressure_lag_s: 0.0        # first-order valve/muscle pressure lag τ_p (0 = none)
+  q0_rad: [0.2, 0.2]         # initial pose, at rest
+  disturbance:               # eq (60): τ_d = [0.08 cos 2t, 0.04 sin t] N·m
+    amplitude_nm: [0.08, 0.04]
+    frequency_rad_s: [2.0, 1.0]
+    phase_rad: [1.5707963267948966, 0.0]
+
+trajectory:                  # eq (59): q_d = [sin t, 0.25 sin 2t]
+  type: sinusoid
+  amplitude_rad: [1.0, 0.25]
+  frequency_rad_s: [1.0, 2.0]
+
+simulation:
+  duration_s: 10.0           # not stated in the paper
+  scheme: sampled            # sampled (controller at rate_hz, zero-order hold) | continuous
+  rate_hz: 1000.0
+  substeps: 1                # RK4 steps of the plant per control period

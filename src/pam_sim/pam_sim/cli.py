@@ -1,0 +1,46 @@
+"""``pam-arm``: the suite's command line.
+
+Each sub-command lives in its own module exposing ``configure(parser)`` and ``run(args) -> int``;
+:data:`COMMANDS` is the one list of them (imported lazily so that ``pam-arm paper`` does not
+load rclpy and ``pam-arm up`` does not load matplotlib).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Optional, Sequence
+
+from pam_model.config import ConfigError
+
+#: sub-command -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "paper": ("pam_sim.experiment", "run the paper's Section 5 experiment offline (no ROS)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command's options."""
+    parser = argparse.ArgumentParser(prog="pam-arm", description="PAM-actuated arm: simulation, control and tools.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (module, text) in COMMANDS.items():
+        p = sub.add_parser(name, help=text, description=text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).configure(p)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point; returns the process exit code (2 for invalid configuration)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except ConfigError as exc:
+        print(f"pam-arm {args.command}: invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

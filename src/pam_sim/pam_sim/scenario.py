@@ -1,0 +1,127 @@
+"""A complete simulation scenario read from one config file: model, controller, plant, run.
+
+Sections (see config/paper.yaml): ``muscle``, ``arm``, ``joints`` (pam_model),
+``controller`` (pam_controller), ``plant``, ``trajectory`` and ``simulation`` (here).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional
+
+import numpy as np
+
+from pam_controller.config import ControllerConfig, controller_config
+from pam_controller.sliding_mode import SlidingModeController
+from pam_model.config import ConfigError, Field, load_config, read_section, read_vector
+
+from .disturbance import HarmonicDisturbance, disturbance_from_config
+from .plant import ACTUATOR_MODES, Actuators, Plant
+from .reference import ReferenceTrajectory, reference_from_config
+from .simulate import SCHEMES, SimResult, SimSettings, simulate
+
+PLANT_FIELDS = (
+    Field("mass_factor", 1.1, 0.0, 10.0, low_open=True),
+    Field("actuator_mode", "ideal", choices=ACTUATOR_MODES),
+    Field("p_max_pa", 800e3, 0.0, 1e7, low_open=True),
+    Field("pressure_lag_s", 0.0, 0.0, 10.0),
+)
+SIMULATION_FIELDS = (
+    Field("duration_s", 10.0, 0.0, 1e5, low_open=True),
+    Field("scheme", "sampled", choices=SCHEMES),
+    Field("rate_hz", 1000.0, 0.0, 1e6, low_open=True),
+    Field("substeps", 1, 1, 1000),
+    Field("rtol", 1e-9, 0.0, 1e-2, low_open=True),
+    Field("atol", 1e-11, 0.0, 1.0, low_open=True),
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run: a controller configuration, the true plant and the settings."""
+
+    control: ControllerConfig
+    mass_factor: float
+    actuators: Actuators
+    disturbance: HarmonicDisturbance
+    q0: np.ndarray
+    qd0: np.ndarray
+    reference: ReferenceTrajectory
+    settings: SimSettings
+
+    @property
+    def dof(self) -> int:
+        """Number of joints n."""
+        return self.control.manipulator.dof
+
+    def replace(self, **changes: Any) -> "Scenario":
+        """Copy with fields changed; ``p0``, ``kind``, ``gains``, ``limits`` reach the controller config,
+        ``scheme``, ``rate_hz``, ``duration_s``, ``substeps`` the settings, ``actuator_mode`` the actuators."""
+        ctrl = {k: changes.pop(k) for k in ("p0", "kind", "gains", "limits") if k in changes}
+        sett = {k: changes.pop(k) for k in ("scheme", "rate_hz", "duration_s", "substeps") if k in changes}
+        if "actuator_mode" in changes:
+            changes["actuators"] = dataclasses.replace(self.actuators, mode=changes.pop("actuator_mode"))
+        if ctrl:
+            if "p0" in ctrl:
+                ctrl["p0"] = np.broadcast_to(np.asarray(ctrl["p0"], dtype=float), (self.dof, 2)).copy()
+            changes["control"] = dataclasses.replace(self.control, **ctrl)
+        if sett:
+            changes["settings"] = dataclasses.replace(self.settings, **sett)
+        return dataclasses.replace(self, **changes)
+
+    def build_controller(self) -> SlidingModeController:
+        """A fresh controller of this scenario."""
+        return self.control.build()
+
+    def build_plant(self) -> Plant:
+        """The true plant of this scenario."""
+        return Plant(self.control.manipulator, self.actuators, self.disturbance, self.mass_factor)
+
+    def run(self, progress: Optional[Callable[[float], None]] = None) -> SimResult:
+        """Simulate this scenario."""
+        result = simulate(
+            self.build_plant(), self.build_controller(), self.reference, self.q0, self.qd0,
+            self.settings, self.control.limits, progress,
+        )
+        result.meta.update(mass_error=self.mass_factor - 1.0, p0_pa=self.control.p0.tolist())
+        return result
+
+
+def scenario_from_config(cfg: Mapping[str, Any]) -> Scenario:
+    """Validate every section of ``cfg`` and build the scenario."""
+    control = controller_config(cfg)
+    n = control.manipulator.dof
+    plant_section = dict(cfg.get("plant") or {})
+    disturbance = disturbance_from_config(plant_section.pop("disturbance", None), n)
+    q0 = read_vector(plant_section.pop("q0_rad", [0.2] * n), n, "plant.q0_rad")
+    qd0 = read_vector(plant_section.pop("qd0_rad_s", 0.0), n, "plant.qd0_rad_s")
+    plant = read_section(plant_section, PLANT_FIELDS, "plant")
+    sim = read_section(cfg.get("simulation"), SIMULATION_FIELDS, "simulation")
+    if sim["substeps"] != int(sim["substeps"]):
+        raise ConfigError(f"simulation.substeps: expected a whole number, got {sim['substeps']!r}")
+    sim["substeps"] = int(sim["substeps"])
+    return Scenario(
+        control=control,
+        mass_factor=plant["mass_factor"],
+        actuators=Actuators(plant["actuator_mode"], plant["p_max_pa"], plant["pressure_lag_s"]),
+        disturbance=disturbance,
+        q0=np.array(q0),
+        qd0=np.array(qd0),
+        reference=reference_from_config(cfg.get("trajectory"), n),
+        settings=SimSettings(**sim),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """:func:`scenario_from_config` of a YAML file."""
+    return scenario_from_config(load_config(path))
+
+
+def default_config_path() -> Path:
+    """config/paper.yaml of the source tree (found from this file, or the working directory)."""
+    for base in (Path(__file__).resolve().parents[3], Path.cwd()):
+        candidate = base / "config" / "paper.yaml"
+        if candidate.is_file():
+            return candidate
+    raise ConfigError("config/paper.yaml not found; pass --config FILE")
