@@ -19,7 +19,7 @@ from pam_model.config import ConfigError, Field, load_config, read_section, read
 from .disturbance import HarmonicDisturbance, disturbance_from_config
 from .plant import ACTUATOR_MODES, Actuators, Plant
 from .reference import ReferenceTrajectory, reference_from_config
-from .simulate import SCHEMES, SimResult, SimSettings, simulate
+from .simulate import ODE_METHODS, SCHEMES, SimResult, SimSettings, simulate
 
 PLANT_FIELDS = (
     Field("mass_factor", 1.1, 0.0, 10.0, low_open=True),
@@ -32,8 +32,9 @@ SIMULATION_FIELDS = (
     Field("scheme", "sampled", choices=SCHEMES),
     Field("rate_hz", 1000.0, 0.0, 1e6, low_open=True),
     Field("substeps", 1, 1, 1000),
-    Field("rtol", 1e-9, 0.0, 1e-2, low_open=True),
-    Field("atol", 1e-11, 0.0, 1.0, low_open=True),
+    Field("method", "LSODA", choices=ODE_METHODS),
+    Field("rtol", 1e-8, 0.0, 1e-2, low_open=True),
+    Field("atol", 1e-10, 0.0, 1.0, low_open=True),
 )
 
 
