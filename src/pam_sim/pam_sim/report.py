@@ -1,0 +1,459 @@
+"""``pam-arm report``: the offline experiment's metrics and figures, computed from rosbag2 bags.
+
+Any bag with the standard message types works, whoever recorded it (``pam-arm record`` or
+``ros2 bag record``): messages are read with ``rosbags`` and deserialized from CDR with its
+stock ROS 2 Jazzy typestore; nothing depends on how our recorder writes. Topics are found by
+their last name component (``/arm_a/joint_states`` is ``joint_states``), or under ``--namespace``.
+
+Signals (SI units; pressures Pa gauge)
+--------------------------------------
+* time axis: ``joint_states`` header stamps t_k [s]; q_k [rad] in the first message's joint order.
+* q_d(t_k): every ``desired_trajectory`` point at absolute time ``header.stamp + time_from_start``
+  (a zero stamp, "start on receipt", is taken as time 0), later messages overriding earlier ones
+  at equal times, interpolated linearly at t_k (exact where a point has the stamp t_k); outside
+  the points' time span the error is undefined and those samples are left out. e = q − q_d.
+* ``pressure_commands`` and ``muscle_pressures`` (``Float64MultiArray``, no header) are paired with
+  states: by order when a stream has as many messages as ``joint_states`` or one fewer (one
+  command per state, as in lockstep), otherwise by bag receive time (each message belongs to the
+  latest state received before it). Samples between messages hold the previous value (ZOH).
+* ΔP from the commands, P = P0 ± ΔP: ``(P_R − P_L) / 2``, which needs no P0 when P0_R = P0_L
+  (the paper's case); with unequal P0 from the configuration, ``((P_R − P0_R) − (P_L − P0_L)) / 2``.
+  Clipped commands do not give back the controller's ΔP.
+* muscle pressures: ``muscle_pressures`` (the commands if the bag has none); forces [N] from the
+  model (``pam_model``, configuration ``--config``) at the recorded q and muscle pressures.
+* adaptive gain γ [rad/s²]: from ``/diagnostics`` key-values ``gamma[<joint>]`` if the controller
+  published them (held between reports), otherwise not available (NaN in the figures).
+
+Metrics are :func:`pam_sim.metrics.run_metrics` over the samples where e, ΔP and pressures are
+all defined, plus loop timing of the stamps and of the bag receive times (rate, jitter, dropped
+steps). Output: ``metrics.json`` and the PNG figures of :func:`pam_sim.figures.figure_set`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional, Sequence
+
+import numpy as np
+
+from pam_interfaces import topics
+from pam_interfaces.layout import MessageError, time_to_seconds, unpack_desired, unpack_joint_state, unpack_pressures
+
+from .metrics import run_metrics
+
+SUITE_TYPES = {name: spec.type_name for name, spec in topics.TOPICS.items()}
+_GAMMA_KEY = re.compile(r"^gamma[\[_ ]?\s*(?P<joint>[^\]\s]+)?\]?$")
+
+
+class ReportError(ValueError):
+    """A bag that cannot be reported on; the message says what is missing."""
+
+
+@dataclass
+class BagMessages:
+    """The deserialized messages of the suite's topics in one bag, in receive order.
+
+    Attributes
+    ----------
+    path : Path
+    messages : dict
+        Suite topic name (``joint_states``, ``/clock`` ...) -> list of (receive time [ns], message).
+    topics : dict
+        Suite topic name -> the bag's full topic name.
+    """
+
+    path: Path
+    messages: dict[str, list[tuple[int, Any]]] = field(default_factory=dict)
+    topics: dict[str, str] = field(default_factory=dict)
+
+
+def _suite_name(bag_topic: str, namespace: Optional[str]) -> Optional[str]:
+    """The suite topic a bag topic stands for, or None."""
+    for name in topics.TOPICS:
+        if name.startswith("/"):
+            if bag_topic == name:
+                return name
+        elif namespace is not None:
+            if bag_topic == "/" + "/".join(p for p in (namespace.strip("/"), name) if p):
+                return name
+        elif bag_topic.rsplit("/", 1)[-1] == name:
+            return name
+    return None
+
+
+def read_bag(path: str | Path, namespace: Optional[str] = None) -> BagMessages:
+    """Read the suite's topics of a bag with rosbags' stock Jazzy typestore.
+
+    Raises
+    ------
+    ReportError
+        If the bag cannot be opened, or one suite topic name appears under several topics.
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    result = BagMessages(Path(path))
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:  # rosbags raises several types (ReaderError, YAML, OSError)
+        raise ReportError(f"cannot open bag {path}: {exc}") from None
+    try:
+        wanted = []
+        for conn in reader.connections:
+            name = _suite_name(conn.topic, namespace)
+            if name is None or conn.msgtype != SUITE_TYPES[name]:
+                continue
+            if result.topics.setdefault(name, conn.topic) != conn.topic:
+                raise ReportError(
+                    f"{path}: {name} appears as {result.topics[name]} and {conn.topic}; choose one with --namespace"
+                )
+            wanted.append(conn)
+        for conn, timestamp, raw in reader.messages(connections=wanted):
+            name = _suite_name(conn.topic, namespace)
+            result.messages.setdefault(name, []).append((timestamp, typestore.deserialize_cdr(raw, conn.msgtype)))
+    finally:
+        reader.close()
+    return result
+
+
+# ----------------------------------------------------------------------------- signals
+@dataclass
+class RunSignals:
+    """The signals of one recorded run on the ``joint_states`` time axis (what the figures need).
+
+    Arrays: t (K,) [s]; q, q_ref, error (K, n) [rad]; gamma (K, n) [rad/s²]; dp (K, n) [Pa];
+    p_applied (K, n, 2) [Pa gauge]; force (K, n, 2) [N]; receive_s (K,) bag receive times [s].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    q_ref: np.ndarray
+    error: np.ndarray
+    gamma: np.ndarray
+    dp: np.ndarray
+    p_applied: np.ndarray
+    force: np.ndarray
+    receive_s: np.ndarray
+    joint_names: tuple[str, ...]
+    notes: dict[str, Any] = field(default_factory=dict)
+
+
+def _joint_states(items: Sequence[tuple[int, Any]]) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray, int]:
+    """(names, stamps [s], q (K, n) [rad], receive times [s], rejected count), sorted by stamp."""
+    names: Optional[tuple[str, ...]] = None
+    rows, rejected = [], 0
+    for log_ns, msg in items:
+        try:
+            names = names or tuple(str(n) for n in msg.name)
+            sample = unpack_joint_state(msg, names, require_velocity=False)
+        except MessageError:
+            rejected += 1
+            continue
+        rows.append((sample.stamp_s, log_ns * 1e-9, sample.q))
+    if not rows:
+        raise ReportError("no valid joint_states message")
+    rows.sort(key=lambda r: r[0])
+    stamps = np.array([r[0] for r in rows])
+    keep = np.append(np.diff(stamps) > 0, True)  # equal stamps: keep the last
+    return (
+        names,
+        stamps[keep],
+        np.array([r[2] for r in rows])[keep],
+        np.array([r[1] for r in rows])[keep],
+        rejected,
+    )
+
+
+def desired_at(items: Iterable[tuple[int, Any]], names: Sequence[str], t: np.ndarray) -> tuple[np.ndarray, int]:
+    """q_d (K, n) [rad] at times t [s] (NaN outside the points' span), and the rejected count."""
+    times, values, order, rejected = [], [], [], 0
+    for i, (_, msg) in enumerate(items):
+        try:
+            d = unpack_desired(msg, names)
+        except MessageError:
+            rejected += 1
+            continue
+        times.append(d.stamp_s + d.t)
+        values.append(d.q)
+        order.append(np.full(d.t.shape, i))
+    out = np.full((t.size, len(names)), np.nan)
+    if not times:
+        return out, rejected
+    tt, qq, oo = np.concatenate(times), np.concatenate(values), np.concatenate(order)
+    idx = np.lexsort((oo, tt))  # by time, then by message order: the last of equal times wins
+    tt, qq = tt[idx], qq[idx]
+    last = np.append(np.diff(tt) > 0, True)
+    tt, qq = tt[last], qq[last]
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(tt))))
+    inside = (t >= tt[0] - tol) & (t <= tt[-1] + tol)
+    for j in range(len(names)):
+        out[inside, j] = np.interp(t[inside], tt, qq[:, j])
+    return out, rejected
+
+
+def pair_with_states(state_receive_s: np.ndarray, receive_s: np.ndarray) -> tuple[np.ndarray, str]:
+    """The state index each header-less message belongs to, and the rule used ('order' or 'receive_time').
+
+    By order when there are as many messages as states or one fewer; otherwise each message
+    belongs to the latest state received before it (−1 if none).
+    """
+    k, m = state_receive_s.size, receive_s.size
+    if m in (k, k - 1):
+        return np.arange(m), "order"
+    order = np.argsort(state_receive_s, kind="stable")
+    pos = np.searchsorted(state_receive_s[order], receive_s, side="right") - 1
+    return np.where(pos >= 0, order[np.maximum(pos, 0)], -1), "receive_time"
+
+
+def on_state_axis(k: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Values (m, ...) placed at state indices ``index`` and held (ZOH) between them; NaN before the first."""
+    out = np.full((k,) + values.shape[1:], np.nan)
+    valid = index >= 0
+    index, values = index[valid], values[valid]
+    if index.size == 0:
+        return out
+    holder = np.full(k, -1)
+    holder[index] = np.arange(index.size)  # the last of several messages for one state wins
+    holder = np.maximum.accumulate(holder)
+    out[holder >= 0] = values[holder[holder >= 0]]
+    return out
+
+
+def _pressure_stream(items: Sequence[tuple[int, Any]], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(receive times [s] (m,), pressures (m, n, 2) [Pa], valid (m,)) of every message."""
+    values = np.full((len(items), n, 2), np.nan)
+    valid = np.zeros(len(items), dtype=bool)
+    for i, (_, msg) in enumerate(items):
+        try:
+            values[i] = unpack_pressures(msg, n)
+            valid[i] = True
+        except MessageError:
+            continue
+    return np.array([log_ns * 1e-9 for log_ns, _ in items]), values, valid
+
+
+def delta_p(commands: np.ndarray, p0: np.ndarray) -> np.ndarray:
+    """ΔP (..., n) [Pa] from per-muscle commands P = P0 ± ΔP (..., n, 2) and P0 (n, 2) [Pa]."""
+    if np.allclose(p0[:, 0], p0[:, 1]):
+        return 0.5 * (commands[..., 0] - commands[..., 1])
+    rel = commands - p0
+    return 0.5 * (rel[..., 0] - rel[..., 1])
+
+
+def gamma_from_diagnostics(items: Sequence[tuple[int, Any]], names: Sequence[str], t: np.ndarray) -> np.ndarray:
+    """γ (K, n) [rad/s²] at stamps t from ``gamma[<joint>]`` diagnostic values (held); NaN if absent."""
+    stamps, rows = [], []
+    for _, msg in items:
+        row = np.full(len(names), np.nan)
+        for status in msg.status:
+            for kv in status.values:
+                match = _GAMMA_KEY.match(kv.key)
+                if not match:
+                    continue
+                joint = match.group("joint")
+                j = names.index(joint) if joint in names else (int(joint) - 1 if joint and joint.isdigit() else -1)
+                try:
+                    if 0 <= j < len(names):
+                        row[j] = float(kv.value)
+                except ValueError:
+                    continue
+        if np.any(np.isfinite(row)):
+            stamps.append(time_to_seconds(msg.header.stamp))
+            rows.append(row)
+    if not rows:
+        return np.full((t.size, len(names)), np.nan)
+    order = np.argsort(stamps, kind="stable")
+    index = np.searchsorted(np.asarray(stamps)[order], t, side="right") - 1
+    held = np.asarray(rows)[order][np.maximum(index, 0)]
+    held[index < 0] = np.nan
+    return held
+
+
+def signals_from_bag(bag: BagMessages, scenario: Any) -> RunSignals:
+    """The run's signals on the ``joint_states`` axis (see the module docstring).
+
+    Parameters
+    ----------
+    bag : BagMessages
+    scenario : pam_sim.scenario.Scenario
+        Source of the model (forces) and of P0 (ΔP recovery when P0_R ≠ P0_L).
+
+    Raises
+    ------
+    ReportError
+        Without valid ``joint_states``, or if their joint count differs from the model's.
+    """
+    msgs = bag.messages
+    names, t, q, receive, rejected_states = _joint_states(msgs.get(topics.JOINT_STATES, []))
+    n, k = len(names), t.size
+    manipulator = scenario.control.manipulator
+    if n != manipulator.dof:
+        raise ReportError(f"{bag.path}: joint_states have {n} joints {list(names)}, the model has {manipulator.dof}")
+    q_ref, rejected_desired = desired_at(msgs.get(topics.DESIRED_TRAJECTORY, []), names, t)
+    notes: dict[str, Any] = {"rejected": {topics.JOINT_STATES: rejected_states, topics.DESIRED_TRAJECTORY: rejected_desired}}
+    streams = {}
+    for topic in (topics.PRESSURE_COMMANDS, topics.MUSCLE_PRESSURES):
+        recv, values, valid = _pressure_stream(msgs.get(topic, []), n)
+        notes["rejected"][topic] = int(np.sum(~valid))
+        index, rule = pair_with_states(receive, recv)  # rejected messages keep their place in the order
+        notes[f"{topic}_pairing"] = rule if valid.any() else None
+        streams[topic] = on_state_axis(k, index[valid], values[valid])
+    commands = streams[topics.PRESSURE_COMMANDS]
+    pressures = streams[topics.MUSCLE_PRESSURES]
+    notes["pressure_source"] = topics.MUSCLE_PRESSURES
+    if not np.any(np.isfinite(pressures)):
+        pressures = commands
+        notes["pressure_source"] = topics.PRESSURE_COMMANDS
+    force = manipulator.muscle_forces(q, np.nan_to_num(pressures))
+    force[~np.isfinite(pressures)] = np.nan
+    return RunSignals(
+        t=t, q=q, q_ref=q_ref, error=q - q_ref,
+        gamma=gamma_from_diagnostics(msgs.get(topics.DIAGNOSTICS, []), names, t),
+        dp=delta_p(commands, scenario.control.p0), p_applied=pressures, force=force,
+        receive_s=receive, joint_names=names, notes=notes,
+    )
+
+
+# ------------------------------------------------------------------------------ metrics
+def loop_timing(t: np.ndarray) -> dict[str, Any]:
+    """Rate, jitter and dropped steps of a sequence of sample times t [s].
+
+    The nominal period is the median interval; a gap of m periods counts m − 1 dropped steps.
+    Jitter is the deviation of each interval from the nominal period [s] (std, p50, p99, max).
+    """
+    dt = np.diff(np.asarray(t, dtype=float))
+    if dt.size == 0:
+        return {"samples": int(np.size(t))}
+    period = float(np.median(dt))
+    dev = np.abs(dt - period)
+    steps = np.rint(dt / period) if period > 0 else np.ones_like(dt)
+    return {
+        "samples": int(np.size(t)),
+        "span_s": float(t[-1] - t[0]),
+        "period_s": period,
+        "rate_hz": 1.0 / period if period > 0 else None,
+        "jitter_std_s": float(np.std(dt)),
+        "jitter_p50_s": float(np.percentile(dev, 50)),
+        "jitter_p99_s": float(np.percentile(dev, 99)),
+        "jitter_max_s": float(dev.max()),
+        "dropped_steps": int(np.sum(np.maximum(steps - 1, 0))),
+        "non_increasing": int(np.sum(dt <= 0)),
+    }
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN/Inf -> None, numpy -> Python, recursively (strict JSON)."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def report_metrics(run: RunSignals) -> dict[str, Any]:
+    """:func:`run_metrics` over the window where e, ΔP and pressures are defined, plus loop timing."""
+    defined = np.isfinite(run.error).all(axis=1) & np.isfinite(run.dp).all(axis=1) & np.isfinite(run.p_applied).all(axis=(1, 2))
+    out: dict[str, Any] = {
+        "joint_names": list(run.joint_names),
+        "timing_stamps": loop_timing(run.t),
+        "timing_receive": loop_timing(run.receive_s),
+        **run.notes,
+    }
+    span_stamp, span_receive = out["timing_stamps"].get("span_s"), out["timing_receive"].get("span_s")
+    out["real_time_factor"] = span_stamp / span_receive if span_stamp and span_receive else None
+    idx = np.flatnonzero(defined)
+    if idx.size < 2:
+        out["window_s"] = None
+        out["missing"] = [what for what, ok in (
+            ("tracking error (desired_trajectory at the joint_states stamps)", np.isfinite(run.error).any()),
+            ("ΔP (pressure_commands)", np.isfinite(run.dp).any()),
+            ("muscle pressures", np.isfinite(run.p_applied).any())) if not ok]
+        return out
+    window = slice(idx[0], idx[-1] + 1)
+    sel = {name: getattr(run, name)[window] for name in ("t", "error", "dp", "p_applied", "force")}
+    out["window_s"] = [float(sel["t"][0]), float(sel["t"][-1])]
+    out["undefined_samples_in_window"] = int(np.sum(~defined[window]))
+    out.update(run_metrics(sel["t"], sel["error"], sel["dp"], sel["p_applied"], sel["force"]))
+    return out
+
+
+def report(bags: Sequence[Path], labels: Sequence[str], scenario: Any, out: Optional[Path],
+           namespace: Optional[str] = None, figures: bool = True) -> tuple[dict[str, dict[str, Any]], dict[str, RunSignals]]:
+    """Metrics (label -> dict) and signals (label -> RunSignals) of each bag; JSON and figures in ``out``."""
+    records, runs = {}, {}
+    for bag_path, label in zip(bags, labels):
+        bag = read_bag(bag_path, namespace)
+        runs[label] = signals_from_bag(bag, scenario)
+        records[label] = {"bag": str(bag_path), "topics": {k: len(v) for k, v in bag.messages.items()},
+                          **report_metrics(runs[label])}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(_json_safe(records), indent=1, allow_nan=False))
+        if figures:
+            from . import figures as figure_module
+
+            figure_module.figure_set(runs, out)
+    return records, runs
+
+
+def print_summary(records: Mapping[str, Mapping[str, Any]], file: Any = None) -> None:
+    """One block per run: ISE, energy, pressures, forces, timing (to ``file``, default stdout)."""
+    file = sys.stdout if file is None else file
+    def fmt(values: Any, spec: str) -> str:
+        if values is None or len(values) == 0:
+            return "n/a"
+        return " / ".join("n/a" if v is None or not math.isfinite(v) else format(v, spec) for v in values)
+
+    for label, rec in records.items():
+        ts, tr = rec["timing_stamps"], rec["timing_receive"]
+        print(f"{label}: {rec['bag']}  window {rec.get('window_s')} s", file=file)
+        if rec.get("missing"):
+            print(f"  no metrics: the bag has no {', no '.join(rec['missing'])}", file=file)
+        print(f"  ISE [deg²·s]            {fmt(rec.get('ise_deg2s'), '.3f')}", file=file)
+        print(f"  energy ∫|ΔP|dt [Pa·s]   {fmt(rec.get('energy_abs_pas'), '.4g')}   ∫ΔP²dt [Pa²·s] {fmt(rec.get('energy_sq'), '.4g')}   RMS ΔP [Pa] {fmt(rec.get('rms_dp_pa'), '.4g')}", file=file)
+        print(f"  min pressure [kPa]      {fmt(np.ravel(rec.get('min_pressure_pa', [])) / 1e3, '.1f')}   s below 0 {fmt(np.ravel(rec.get('seconds_below_zero_pressure', [])), '.3f')}", file=file)
+        print(f"  min force [N]           {fmt(np.ravel(rec.get('min_force_n', [])), '.1f')}   s slack {fmt(np.ravel(rec.get('seconds_slack', [])), '.3f')}", file=file)
+        print(f"  stamps: {ts.get('samples')} at {fmt([ts.get('rate_hz')], '.1f')} Hz, jitter p99 {fmt([ts.get('jitter_p99_s')], '.2e')} s, "
+              f"{ts.get('dropped_steps')} dropped; receive: {fmt([tr.get('rate_hz')], '.1f')} Hz, jitter p99 {fmt([tr.get('jitter_p99_s')], '.2e')} s; "
+              f"real-time factor {fmt([rec.get('real_time_factor')], '.2f')}", file=file)
+
+
+# ---------------------------------------------------------------------------------- CLI
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pam-arm report``."""
+    parser.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="rosbag2 bag directories (several: compared in the figures)")
+    parser.add_argument("--out", type=Path, default=Path("out/report"), help="directory for metrics.json and PNG figures (default: out/report)")
+    parser.add_argument("--config", type=Path, default=None, help="model/P0 configuration (default: config/paper.yaml)")
+    parser.add_argument("--label", action="append", default=None, help="name of each run (default: the bag directory name); repeat per bag")
+    parser.add_argument("--namespace", default=None, help="read the suite topics under this namespace only")
+    parser.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Report on the bags; 1 if a bag cannot be used."""
+    from .scenario import default_config_path, load_scenario
+
+    labels = args.label or [b.name or str(b) for b in args.bags]
+    if len(labels) != len(args.bags) or len(set(labels)) != len(labels):
+        print(f"pam-arm report: give one distinct --label per bag ({len(args.bags)} bags, labels {labels})", file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.config or default_config_path())
+    try:
+        records, _ = report(args.bags, labels, scenario, args.out, args.namespace, not args.no_figures)
+    except ReportError as exc:
+        print(f"pam-arm report: error: {exc}", file=sys.stderr)
+        return 1
+    print_summary(records)
+    print(f"metrics: {args.out / 'metrics.json'}" + ("" if args.no_figures else f"; figures in {args.out}/"))
+    return 0
