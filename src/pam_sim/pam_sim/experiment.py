@@ -1,0 +1,208 @@
+"""``pam-arm paper``: the paper's Section 5 experiment, offline (no ROS).
+
+Runs both controllers at P0 = 350 kPa with a +10 % and a −10 % mass error, in both actuator
+modes, continuous-time and sampled at ``--rate`` Hz, plus the P0 = 200 / 400 kPa study; prints a
+Table-3-style comparison beside the paper's numbers; writes ``results.json`` (one record per
+run) and PNG figures after Figures 9–16 into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from .metrics import ise_deg2s, run_metrics
+from .plant import Actuators
+from .scenario import Scenario, default_config_path, load_scenario
+from .simulate import SimResult, simulate
+
+#: Table 3 of the paper (ISE [deg²·s]; control-signal energy [Pa·s], equal for both controllers).
+PAPER_TABLE3 = {
+    "afftsmc": {"ise_deg2s": [10.91, 11.29], "energy_pas": [3.02e5, 5.23e4]},
+    "abftsmc": {"ise_deg2s": [21.52, 22.59], "energy_pas": [3.02e5, 5.23e4]},
+}
+CONTROLLERS = ("afftsmc", "abftsmc")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One case of the experiment; sampled cases that differ only in plant run as one batch."""
+
+    controller: str
+    scheme: str
+    p0_pa: float
+    cases: tuple[tuple[float, str], ...]
+    """(mass_factor, actuator_mode) of each run of the batch."""
+
+
+def experiment_plan(mass_errors: tuple[float, ...] = (0.1, -0.1), p0_study: tuple[float, ...] = (200e3, 400e3)) -> list[RunSpec]:
+    """The Section 5 cases: main P0 = 350 kPa grid and the P0 study (ideal mode, +mass error)."""
+    grid = tuple((1.0 + m, mode) for m in mass_errors for mode in ("ideal", "physical"))
+    plan = [RunSpec(c, s, 350e3, grid) for c in CONTROLLERS for s in ("continuous", "sampled")]
+    plan += [RunSpec(c, "sampled", p0, ((1.0 + mass_errors[0], "ideal"),)) for c in CONTROLLERS for p0 in p0_study]
+    return plan
+
+
+def lumped_disturbance(scenario: Scenario, plant_factor: float, mode: str, result: SimResult) -> np.ndarray:
+    """w_d = q̈ − F − B_u ΔP of eq (42) along a run [rad/s²], shape (K, n)."""
+    sc = scenario.replace(mass_factor=plant_factor, actuator_mode=mode)
+    plant = sc.build_plant()
+    x = np.concatenate([result.q, result.qd], axis=-1)
+    qdd = plant.derivative(result.t[:, None], x, result.p_cmd)[:, sc.dof:]
+    drift, gain = sc.build_controller().model.drift_and_input_gain(result.q, result.qd)
+    return qdd - drift - np.einsum("kij,kj->ki", gain, result.dp)
+
+
+def execute(spec: RunSpec, scenario: Scenario) -> list[tuple[dict[str, Any], SimResult]]:
+    """Run one spec (a batch when it has several cases); returns (record, signals) per case."""
+    factors = np.array([f for f, _ in spec.cases])
+    modes = [m for _, m in spec.cases]
+    base = scenario.replace(kind=spec.controller, scheme=spec.scheme, p0=spec.p0_pa)
+    start = time.perf_counter()
+    if len(spec.cases) > 1 and spec.scheme == "sampled":
+        plant = base.replace(mass_factor=factors).build_plant()
+        plant = type(plant)(base.control.manipulator, [Actuators(m, base.actuators.p_max, base.actuators.lag_s) for m in modes], base.disturbance, factors)
+        batch = simulate(plant, base.build_controller(), base.reference, np.tile(base.q0, (len(factors), 1)), base.qd0, base.settings, base.control.limits)
+        results = [batch.select(i) for i in range(len(factors))]
+    else:
+        results = [base.replace(mass_factor=f, actuator_mode=m).run() for f, m in spec.cases]
+    wall = (time.perf_counter() - start) / len(spec.cases)
+    out = []
+    for (factor, mode), res in zip(spec.cases, results):
+        res.w_d = lumped_disturbance(base, factor, mode, res)
+        record = {
+            "controller": spec.controller,
+            "mass_error": round(factor - 1.0, 6),
+            "p0_pa": spec.p0_pa,
+            "actuator_mode": mode,
+            "scheme": spec.scheme,
+            "rate_hz": base.settings.rate_hz,
+            "duration_s": base.settings.duration_s,
+            "gamma0": float(np.ravel(base.control.gains.gamma0)[0]),
+            **run_metrics(res.t, res.error, res.dp, res.p_applied, res.force),
+            "ise_after_2s_deg2s": ise_deg2s(res.t[res.t >= 2.0], res.error[res.t >= 2.0]).tolist(),
+            "final_gamma": res.gamma[-1].tolist(),
+            "max_loop_gain": float(np.max(res.loop_gain)),
+            "seconds_clipped": float(np.sum(np.any(res.clipped, axis=(1, 2))) / base.settings.rate_hz),
+            "wall_s": wall,
+        }
+        out.append((record, res))
+    return out
+
+
+def _label(rec: dict[str, Any]) -> str:
+    return f"{rec['controller']} m{rec['mass_error']:+.0%} {rec['actuator_mode']} {rec['scheme']} P0={rec['p0_pa'] / 1e3:.0f}kPa"
+
+
+def print_table(records: list[dict[str, Any]], file: Any = sys.stdout) -> None:
+    """Table-3-style comparison: each 350 kPa case beside the paper, then the P0 study."""
+    def fmt(values: list[float], spec: str) -> str:
+        return " / ".join(format(v, spec) for v in values)
+
+    print("\nTable 3 comparison, joint 1 / joint 2. ISE [deg²·s]; energy candidates: ∫|ΔP|dt [Pa·s], RMS ΔP [Pa]", file=file)
+    print(f"{'case':52s} {'ISE':>17s} {'∫|ΔP|dt':>19s} {'RMS ΔP':>19s} {'min P [kPa]':>12s} {'min F [N]':>10s}", file=file)
+    for c in CONTROLLERS:
+        paper = PAPER_TABLE3[c]
+        energy = fmt(paper["energy_pas"], "8.2e")
+        print(f"{'paper ' + c + ' (energy column unit: Pa·s)':52s} {fmt(paper['ise_deg2s'], '7.2f'):>17s} {energy:>19s} {energy:>19s}", file=file)
+        for rec in records:
+            if rec["controller"] == c:
+                print(
+                    f"{_label(rec):52s} {fmt(rec['ise_deg2s'], '7.2f'):>17s} {fmt(rec['energy_abs_pas'], '8.2e'):>19s}"
+                    f" {fmt(rec['rms_dp_pa'], '8.2e'):>19s}"
+                    f" {np.min(rec['min_pressure_pa']) / 1e3:12.1f} {np.min(rec['min_force_n']):10.1f}",
+                    file=file,
+                )
+    main = {r["controller"]: r for r in records if r["mass_error"] > 0 and r["actuator_mode"] == "ideal" and r["scheme"] == "sampled" and r["p0_pa"] == 350e3}
+    if len(main) == 2:
+        ratio = np.array(main["afftsmc"]["ise_deg2s"]) / np.array(main["abftsmc"]["ise_deg2s"])
+        paper = np.array(PAPER_TABLE3["afftsmc"]["ise_deg2s"]) / np.array(PAPER_TABLE3["abftsmc"]["ise_deg2s"])
+        print(f"\nISE ratio AFFTSMC/ABFTSMC (+10 %, ideal, sampled): ours {fmt(list(ratio), '.2f')}, paper {fmt(list(paper), '.2f')}", file=file)
+
+
+def gamma0_sensitivity(scenario: Scenario, values: tuple[float, ...]) -> list[dict[str, Any]]:
+    """ISE of both controllers (+10 % mass, ideal, sampled) for several γ(0), each set as one batch."""
+    g0 = np.asarray(values, dtype=float)[:, None]
+    rows = []
+    for c in CONTROLLERS:
+        sc = scenario.replace(kind=c, scheme="sampled", gains=scenario.control.gains.replace(gamma0=g0))
+        res = simulate(sc.build_plant(), sc.build_controller(), sc.reference, np.tile(sc.q0, (len(values), 1)), sc.qd0, sc.settings)
+        rows += [{"controller": c, "gamma0": float(v), "ise_deg2s": ise_deg2s(res.t, res.error[:, i]).tolist()} for i, v in enumerate(values)]
+    return rows
+
+
+def write_figures(runs: dict[str, SimResult], records: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Figures 9–16 analogues for the main case and the P0 study."""
+    from . import figures
+
+    def pick(controller: str, p0: float, scheme: str = "sampled") -> SimResult:
+        for rec in records:
+            if rec["controller"] == controller and rec["p0_pa"] == p0 and rec["mass_error"] > 0 and rec["actuator_mode"] == "ideal" and rec["scheme"] == scheme:
+                return runs[_label(rec)]
+        raise KeyError((controller, p0))
+
+    main = {c.upper(): pick(c, 350e3) for c in CONTROLLERS}
+    paths = figures.figure_set(main, out, prefix="p350_")
+    physical = {f"{c.upper()} physical": runs[_label(r)] for c in CONTROLLERS for r in records
+                if r["controller"] == c and r["p0_pa"] == 350e3 and r["mass_error"] > 0 and r["actuator_mode"] == "physical" and r["scheme"] == "sampled"}
+    paths.append(figures.plot_errors(physical, out / "p350_physical_errors.png"))
+    for p0 in sorted({r["p0_pa"] for r in records} - {350e3}):
+        case = {c.upper(): pick(c, p0) for c in CONTROLLERS}
+        kpa = f"{p0 / 1e3:.0f}"
+        paths.append(figures.plot_pressures(case, out / f"p{kpa}_pressures_joint1.png", joints=[0], title=f"Joint 1 muscle pressures, P0 = {kpa} kPa"))
+        paths.append(figures.plot_forces(case, out / f"p{kpa}_forces.png", title=f"Muscle forces, P0 = {kpa} kPa"))
+    return paths
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pam-arm paper``."""
+    parser.add_argument("--config", type=Path, default=None, help="scenario YAML (default: config/paper.yaml)")
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (results.json, PNG figures)")
+    parser.add_argument("--duration", type=float, default=None, help="run length [s] (default: the config's, 10 s)")
+    parser.add_argument("--rate", type=float, default=None, help="controller rate of the sampled runs [Hz] (default 1000)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--gamma0", type=float, nargs="*", default=[0.0, 5.0, 10.0, 25.0], help="γ(0) values of the sensitivity study [rad/s²] (none: skip)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute the experiment; returns 0."""
+    scenario = load_scenario(args.config or default_config_path())
+    changes = {k: v for k, v in (("duration_s", args.duration), ("rate_hz", args.rate)) if v is not None}
+    scenario = scenario.replace(**changes) if changes else scenario
+    plan = experiment_plan()
+    args.out.mkdir(parents=True, exist_ok=True)
+    total = sum(len(s.cases) for s in plan)
+    print(f"pam-arm paper: {total} runs of {scenario.settings.duration_s:g} s on {args.jobs} worker(s) -> {args.out}/", flush=True)
+    records: list[dict[str, Any]] = []
+    runs: dict[str, SimResult] = {}
+    start = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        study = pool.submit(gamma0_sensitivity, scenario, tuple(args.gamma0)) if args.gamma0 else None
+        futures = [pool.submit(execute, spec, scenario) for spec in plan]
+        for spec, fut in zip(plan, futures):
+            for rec, res in fut.result():
+                records.append(rec)
+                runs[_label(rec)] = res
+                print(f"  [{len(records):2d}/{total}] {_label(rec):52s} ISE {rec['ise_deg2s'][0]:7.2f} / {rec['ise_deg2s'][1]:7.2f}  ({time.perf_counter() - start:5.1f} s)", flush=True)
+        gamma0_rows = study.result() if study is not None else []
+    print_table(records)
+    if gamma0_rows:
+        print("\nSensitivity to γ(0) (+10 % mass, ideal, sampled): ISE joint 1 / joint 2 [deg²·s]")
+        for row in gamma0_rows:
+            print(f"  {row['controller']:8s} γ(0) = {row['gamma0']:5.1f}   {row['ise_deg2s'][0]:7.2f} / {row['ise_deg2s'][1]:7.2f}")
+    document = {"records": records, "gamma0_study": gamma0_rows, "paper_table3": PAPER_TABLE3}
+    (args.out / "results.json").write_text(json.dumps(document, indent=1))
+    if not args.no_figures:
+        paths = write_figures(runs, records, args.out)
+        print(f"\n{len(paths)} figures written to {args.out}/")
+    print(f"results: {args.out / 'results.json'} ({time.perf_counter() - start:.1f} s in all)")
+    return 0
