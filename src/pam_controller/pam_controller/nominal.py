@@ -20,13 +20,15 @@ from pam_model.manipulator import PamManipulator
 
 @dataclass(frozen=True)
 class NominalModel:
-    """Nominal arm and muscles plus the initial pressures ``p0`` (n, 2) [Pa gauge] of eq (31)."""
+    """Nominal arm and muscles plus the initial pressures ``p0`` (n, 2) [Pa gauge] of eq (31);
+    ``p0`` may carry leading batch axes, (..., n, 2), one set per run of a batch."""
 
     manipulator: PamManipulator
     p0: FloatArray
 
     def __post_init__(self) -> None:
-        p0 = np.broadcast_to(np.asarray(self.p0, dtype=float), (self.manipulator.dof, 2)).copy()
+        p0 = np.asarray(self.p0, dtype=float)
+        p0 = np.broadcast_to(p0, np.broadcast_shapes(p0.shape, (self.manipulator.dof, 2))).copy()
         if not np.all(np.isfinite(p0)):
             raise ValueError(f"p0 must be finite, got {p0}")
         object.__setattr__(self, "p0", p0)

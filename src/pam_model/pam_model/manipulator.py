@@ -5,8 +5,8 @@ units: q [rad], pressures [Pa gauge], forces [N], torques [N·m].
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -19,10 +19,15 @@ from .muscle import Muscle
 
 @dataclass(frozen=True)
 class PamManipulator:
-    """``arm`` plus one :class:`AntagonisticJoint` per joint, all muscles evaluated as one bank."""
+    """``arm`` plus one :class:`AntagonisticJoint` per joint, all muscles evaluated as one bank.
+
+    ``pre_contraction`` ΔL0 [m], shape (n,) or (..., n) for a batch of runs, replaces the
+    joints' own values when given (see :meth:`with_pre_contraction`).
+    """
 
     arm: PlanarArm
     joints: Sequence[AntagonisticJoint]
+    pre_contraction: Optional[ArrayLike] = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         joints = tuple(self.joints)
@@ -33,7 +38,12 @@ class PamManipulator:
         bank = Muscle.stack([m for j in joints for m in (j.right, j.left)], (n, 2))
         object.__setattr__(self, "_bank", bank)
         object.__setattr__(self, "_spool", np.array([j.spool_radius for j in joints]))
-        object.__setattr__(self, "_pre", np.array([j.pre_contraction for j in joints], dtype=float))
+        own = np.array([j.pre_contraction for j in joints], dtype=float)
+        pre = own if self.pre_contraction is None else np.asarray(self.pre_contraction, dtype=float)
+        shortest = np.array([min(j.right.length, j.left.length) for j in joints])
+        if pre.shape[-1:] != (n,) or not np.all(np.isfinite(pre) & (pre >= 0.0) & (pre < shortest)):
+            raise ValueError(f"pre_contraction must be (..., {n}) values in [0, muscle length) m, got {self.pre_contraction!r}")
+        object.__setattr__(self, "_pre", pre)
         object.__setattr__(self, "_sign", np.array([-1.0, 1.0]))
 
     @classmethod
@@ -56,15 +66,24 @@ class PamManipulator:
         """r_s per joint [m], shape (n,)."""
         return self._spool
 
+    @property
+    def pre_contractions(self) -> FloatArray:
+        """ΔL0 per joint [m] in use, shape (n,) or (..., n)."""
+        return self._pre
+
     def with_arm(self, arm: PlanarArm) -> "PamManipulator":
         """The same actuators on another arm (e.g. with true instead of nominal masses)."""
-        return PamManipulator(arm, self.joints)
+        return PamManipulator(arm, self.joints, self.pre_contraction)
+
+    def with_pre_contraction(self, pre_contraction: ArrayLike) -> "PamManipulator":
+        """The same arm and muscles with ΔL0 [m] per joint, shape (n,) or (..., n) for a batch of runs."""
+        return PamManipulator(self.arm, self.joints, pre_contraction)
 
     def stretches(self, q: ArrayLike) -> FloatArray:
         """Muscle stretches λ, shape (..., n, 2): (L − ΔL0 ∓ q r_s)/L."""
         travel = (np.asarray(q, dtype=float) * self._spool)[..., None] * self._sign
         length = self._bank.length
-        return (length - self._pre[:, None] + travel) / length
+        return (length - self._pre[..., None] + travel) / length
 
     def gain_and_offset(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(Γ [m²], E_p [N]) of every muscle at q, each of shape (..., n, 2)."""

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Iterator, NamedTuple, Optional
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from pam_controller.sliding_mode import Reference, SlidingModeController
-from pam_controller.valves import PressureLimits, muscle_pressures
+from pam_controller.sliding_mode import ControlOutput, Reference, SlidingModeController
+from pam_controller.valves import PressureCommand, PressureLimits, muscle_pressures
 
 from .plant import Plant
 from .reference import ReferenceTrajectory
@@ -104,6 +104,43 @@ def rk4(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, h
     return x
 
 
+class Sample(NamedTuple):
+    """One control period of the sampled scheme: index i, time t [s], state x at t, reference,
+    controller output and the pressure command held over [t, t + T_s)."""
+
+    i: int
+    t: float
+    x: np.ndarray
+    ref: Reference
+    out: ControlOutput
+    cmd: PressureCommand
+
+
+def sampled_steps(
+    plant: Plant, controller: SlidingModeController, reference: ReferenceTrajectory, x0: np.ndarray,
+    settings: SimSettings, limits: PressureLimits = PressureLimits(),
+) -> Iterator[Sample]:
+    """The ``sampled`` scheme one period at a time, from state x0 and the controller's current γ.
+
+    Each sample is yielded before the plant is advanced over its hold, so a consumer may edit
+    ``sample.x``, ``sample.cmd.pressures`` and ``controller.gamma`` in place (the batch runner
+    retires diverged runs that way); untouched, the loop is exactly :func:`simulate`'s.
+    """
+    p0 = controller.model.p0
+    dt = settings.period
+    k = settings.samples + 1
+    x = x0
+    for i in range(k):
+        t = i * dt
+        q, qd, _ = plant.split(x)
+        ref = reference(t)
+        out = controller.step(q, qd, ref, dt)
+        cmd = muscle_pressures(out.dp, p0, limits)
+        yield Sample(i, t, x, ref, out, cmd)
+        if i + 1 < k:
+            x = rk4(lambda tt, xx: plant.derivative(tt, xx, cmd.pressures), t, x, dt, settings.substeps)
+
+
 class _Recorder:
     """Collects per-sample signals into preallocated time-major arrays."""
 
@@ -154,18 +191,10 @@ def simulate(
         )
 
     if settings.scheme == "sampled":
-        x = x0
-        for i in range(k):
-            t = i * dt
-            q, qd, _ = plant.split(x)
-            ref = reference(t)
-            out = controller.step(q, qd, ref, dt)
-            cmd = muscle_pressures(out.dp, p0, limits)
-            record(i, t, x, ref, out, cmd)
-            if i + 1 < k:
-                x = rk4(lambda tt, xx: plant.derivative(tt, xx, cmd.pressures), t, x, dt, settings.substeps)
-            if progress is not None and i % 1000 == 0:
-                progress(i / (k - 1))
+        for sample in sampled_steps(plant, controller, reference, x0, settings, limits):
+            record(*sample)
+            if progress is not None and sample.i % 1000 == 0:
+                progress(sample.i / (k - 1))
     else:
         shape = x0.shape
         nx = x0.size
