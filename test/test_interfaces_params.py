@@ -166,7 +166,7 @@ def test_cross_checks(values: dict[str, float], name: str, allowed_part: str) ->
 
 
 def test_cross_checks_against_defaults() -> None:
-    # p0 default is 3e5: lowering p_max below it is caught only once defaults are filled in
+    # p0 default is 3.5e5: lowering p_max below it is caught only once defaults are filled in
     assert params.validate_parameters({"p_max_pa": 2e5})["p_max_pa"] == 2e5
     with pytest.raises(ParameterError, match="p0_pa"):
         params.validate_parameters({"p_max_pa": 2e5}, fill_defaults=True)
@@ -249,7 +249,7 @@ def test_declare_parameters_on_a_node_enforces_schema() -> None:
             assert set_one("k2", 0.3) == (True, "")
             ok, reason = set_one("k2", 1.0)  # inclusive ROS range, exclusive schema bound
             assert not ok and "'k2'" in reason and "(0, 1)" in reason
-            ok, reason = set_one("p_max_pa", 2.0e5)  # below p0 = 3e5: cross-check
+            ok, reason = set_one("p_max_pa", 2.0e5)  # below p0 = 3.5e5: cross-check
             assert not ok and "p0_pa" in reason
             ok, reason = set_one("safe_state", "float")
             assert not ok and "'hold' | 'vent'" in reason

@@ -158,7 +158,7 @@ PARAMETERS: Final[dict[str, ParamSpec]] = {
         ParamSpec(
             "p0_pa",
             "double",
-            3.0e5,
+            3.5e5,
             "Nominal (bias) pressure P0 of every muscle, gauge; the 'hold' safe state",
             "Pa",
             min=0.0,
@@ -176,7 +176,7 @@ PARAMETERS: Final[dict[str, ParamSpec]] = {
         ParamSpec(
             "p_max_pa",
             "double",
-            6.0e5,
+            8.0e5,
             "Highest pressure a command may set, gauge (commands above are clamped)",
             "Pa",
             min=0.0,
@@ -213,7 +213,7 @@ PARAMETERS: Final[dict[str, ParamSpec]] = {
             "controller_type",
             "string",
             "afftsmc",
-            "Control law: adaptive fuzzy fast terminal SMC or adaptive backstepping FTSMC",
+            "Control law: adaptive fixed-time fast terminal SMC (the paper's) or adaptive backstepping fast terminal SMC",
             choices=("afftsmc", "abftsmc"),
             read_only=True,
         ),
