@@ -38,9 +38,6 @@ STORAGES = ("mcap", "sqlite3")
 DEFAULT_TOPICS: tuple[str, ...] = tuple(topics.TOPICS)
 """Every topic of the suite's contract (relative names resolve in the recorder's namespace)."""
 
-RECORD_DEPTH = 1000
-"""Reader history depth [messages]: room for bursts while a chunk is written to disk."""
-
 GRAPH_POLL_S = 0.1
 """Interval [s] between looks at the graph for topics still to subscribe."""
 
@@ -84,11 +81,13 @@ def offered_profiles(node: Node, topic: str) -> list[QoSProfile]:
     return [info.qos_profile for info in node.get_publishers_info_by_topic(topic)]
 
 
-def adapted_qos(offers: Sequence[QoSProfile], depth: int = RECORD_DEPTH) -> QoSProfile:
+def adapted_qos(offers: Sequence[QoSProfile], depth: Optional[int] = None) -> QoSProfile:
     """A subscription profile that connects to every offer without losing what they keep.
 
     Reliable only if every publisher is reliable, transient-local only if every one is (as
-    ``ros2 bag record`` and ``ros2 topic echo`` adapt), KEEP_LAST ``depth``. With no offers:
+    ``ros2 bag record`` and ``ros2 topic echo`` adapt). History KEEP_ALL when ``depth`` is
+    None (the recorder: a reliable message is acknowledged only once it is in the reader's
+    queue, and that queue never drops one), else KEEP_LAST ``depth``. With no offers:
     reliable, volatile.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -96,8 +95,8 @@ def adapted_qos(offers: Sequence[QoSProfile], depth: int = RECORD_DEPTH) -> QoSP
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offers)
     latched = bool(offers) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offers)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
+        history=HistoryPolicy.KEEP_ALL if depth is None else HistoryPolicy.KEEP_LAST,
+        depth=1 if depth is None else depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
@@ -210,8 +209,8 @@ class BagWriter:
         self.path = Path(path)
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=plugin)
         try:
+            self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=plugin)
             self._writer.open()
         except WriterError as exc:
             raise RecordError(f"cannot create bag {self.path}: {exc}") from None
