@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .geometry import FloatArray
+from .memo import repeat_memo
 
 
 @dataclass(frozen=True)
@@ -113,8 +114,10 @@ class PlanarArm:
         """Gravity torque G(q) [N·m], shape (..., n); zero at the hanging pose q = 0."""
         return (self.gravity * self._wg * np.sin(self._absolute(q))) @ self._s
 
+    @repeat_memo
     def dynamics(self, q: ArrayLike, qd: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """(M(q) [kg·m²], C(q, q̇) q̇ + G(q) [N·m]) from one evaluation of the trigonometry."""
+        """(M(q) [kg·m²], C(q, q̇) q̇ + G(q) [N·m]) from one evaluation of the trigonometry
+        (read-only; a repeat call at the same state returns the same arrays)."""
         th = self._absolute(q)
         om = self._absolute(qd)
         diff = th[..., :, None] - th[..., None, :]

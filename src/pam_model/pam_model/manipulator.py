@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 from .arm import PlanarArm
 from .geometry import FloatArray
 from .joint import AntagonisticJoint
+from .memo import repeat_memo
 from .muscle import Muscle
 
 
@@ -85,8 +86,10 @@ class PamManipulator:
         length = self._bank.length
         return (length - self._pre[..., None] + travel) / length
 
+    @repeat_memo
     def gain_and_offset(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """(Γ [m²], E_p [N]) of every muscle at q, each of shape (..., n, 2)."""
+        """(Γ [m²], E_p [N]) of every muscle at q, each of shape (..., n, 2) (read-only; a repeat
+        call at the same q returns the same arrays)."""
         return self._bank.gain_and_offset(self.stretches(q))
 
     def muscle_forces(self, q: ArrayLike, pressures: ArrayLike) -> FloatArray:
