@@ -1,0 +1,271 @@
+"""Control laws (pam_controller): the reaching laws they are designed to impose, the nominal
+model of eq (43), the sampled/continuous interface, valve split, and input validation."""
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pam_controller import CONTROLLERS, Gains, NominalModel, PressureLimits, Reference, make_controller, muscle_pressures
+from pam_controller.config import controller_config, read_p0
+from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
+from pam_model import PamManipulator, load_config
+from pam_model.config import ConfigError
+from pam_sim.plant import Plant
+
+FAST = settings(max_examples=40, deadline=None)
+KINDS = sorted(CONTROLLERS)
+P0 = np.array([[3.5e5, 3.0e5], [3.2e5, 3.6e5]])  # deliberately unequal per muscle [Pa]
+
+
+@pytest.fixture(scope="module")
+def model():
+    return NominalModel(PamManipulator.paper(), P0)
+
+
+def angles(bound):
+    return st.lists(st.floats(-bound, bound), min_size=2, max_size=2).map(np.array)
+
+
+def errors():
+    """Per-joint tracking errors with |e| ≥ 0.01 rad, far from the regularisation ε = 1e-4."""
+    return st.lists(st.tuples(st.floats(0.01, 0.3), st.sampled_from([-1.0, 1.0])), min_size=2, max_size=2).map(
+        lambda items: np.array([m * s for m, s in items]))
+
+
+# -- the nominal model ------------------------------------------------------------------------
+@FAST
+@given(q=angles(0.9), qd=angles(3.0), accel=angles(50.0))
+def test_pressure_for_acceleration_inverts_eq_43(model, q, qd, accel):
+    # u = B_u⁻¹ (a − F) is computed without inverting B_u; check F + B_u u = a against eq (43)
+    dp = model.pressure_for_acceleration(q, qd, accel)
+    drift, gain = model.drift_and_input_gain(q, qd)
+    assert drift + gain @ dp == pytest.approx(accel, rel=1e-9, abs=1e-9)
+
+
+@FAST
+@given(q=angles(0.9), qd=angles(3.0), accel=angles(50.0))
+def test_nominal_pressures_give_the_acceleration_on_a_perfect_plant(model, q, qd, accel):
+    # ties the valve split P0 ± ΔP and the true muscle forces to the nominal H(q) + V(q) ΔP
+    plant = Plant(model.manipulator, mass_factor=1.0)
+    dp = model.pressure_for_acceleration(q, qd, accel)
+    x = np.concatenate([q, qd])
+    qdd = plant.derivative(0.0, x, muscle_pressures(dp, model.p0).pressures)[2:]
+    assert qdd == pytest.approx(accel, rel=1e-8, abs=1e-8)
+
+
+# -- the laws ---------------------------------------------------------------------------------
+#: ṡ each law imposes on its nominal model (AFFTSMC eqs 44–46; ABFTSMC: the backstepping design,
+#: whose extra −e cancels the cross term of V = ½eᵀe + ½sᵀs)
+REACHING = {
+    "afftsmc": lambda e, s, gamma, g: -g.k * s - gamma * np.tanh(s / g.phi_c),
+    "abftsmc": lambda e, s, gamma, g: -e - g.k * s - gamma * np.tanh(s / g.phi_c),
+}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@FAST
+@given(qref=angles(0.6), e=errors(), ed=angles(2.0), qdd_ref=angles(5.0), gamma=st.floats(0.0, 30.0))
+def test_law_imposes_its_reaching_dynamics(model, kind, qref, e, ed, qdd_ref, gamma):
+    ctrl = make_controller(kind, model)
+    g = ctrl.gains
+    ref = Reference(qref, np.array([0.5, -0.2]), qdd_ref)
+    q, qd = qref + e, ref.qd + ed
+    out = ctrl.control(q, qd, ref, np.full(2, gamma))
+    drift, gain = model.drift_and_input_gain(q, qd)
+    edd = drift + gain @ out.dp - ref.qdd  # ë on the nominal model under this ΔP
+    h = 1e-7
+    ds_de = (ctrl.surface(e + h, ed) - ctrl.surface(e - h, ed)) / (2 * h)  # the surface is per joint
+    s_rate = ds_de * ed + edd  # ∂s/∂ė = 1 for both surfaces
+    # the law uses (e² + ε²)^((k2−1)/2) for |e|^(k2−1); that leaves exactly this residual in ṡ
+    residual = g.c2 * g.k2 * ed * (np.abs(e) ** (g.k2 - 1) - (e * e + g.e_reg**2) ** ((g.k2 - 1) / 2))
+    expected = REACHING[kind](e, out.surface, gamma, g) + residual
+    scale = 1.0 + np.abs(out.surface).max() * g.k + gamma + np.abs(ed).max() * np.abs(ds_de).max()
+    assert s_rate == pytest.approx(expected, abs=1e-7 * scale)
+    assert out.error == pytest.approx(e, abs=1e-15)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_on_the_reference_the_law_is_feedforward_only(model, kind):
+    # e = ė = 0 exactly: s = 0 and the regularised |e|^(k2−1) stays finite, so ΔP is the
+    # pressure that gives q̈_d, whatever γ
+    ctrl = make_controller(kind, model)
+    ref = Reference(np.array([0.3, -0.2]), np.array([0.4, 1.0]), np.array([-1.0, 2.0]))
+    out = ctrl.control(ref.q, ref.qd, ref, np.array([5.0, 20.0]))
+    assert np.array_equal(out.surface, np.zeros(2))
+    assert out.dp == pytest.approx(model.pressure_for_acceleration(ref.q, ref.qd, ref.qdd), rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_terminal_term_is_finite_at_zero_error_with_motion(model, kind):
+    ctrl = make_controller(kind, model)
+    ref = Reference(np.array([0.3, -0.2]), np.zeros(2), np.zeros(2))
+    out = ctrl.control(ref.q, np.array([0.5, -0.5]), ref, np.zeros(2))  # e = 0, ė ≠ 0
+    assert np.all(np.isfinite(out.dp))
+    for eps in (1e-3, 1e-6):
+        finer = make_controller(kind, model, ctrl.gains.replace(e_reg=eps)).control(ref.q, np.array([0.5, -0.5]), ref, np.zeros(2))
+        assert np.all(np.isfinite(finer.dp))
+
+
+def test_the_two_surfaces_differ_only_in_their_linear_and_power_terms(model):
+    g = Gains.paper()
+    e, ed = np.array([0.2, -0.05]), np.array([0.1, 0.3])
+    aff = make_controller("afftsmc", model).surface(e, ed)
+    abf = make_controller("abftsmc", model).surface(e, ed)
+    power = g.c2 * np.abs(e) ** g.k2 * np.sign(e)
+    assert aff == pytest.approx(ed + g.c1 * np.abs(e) ** g.k1 * np.sign(e) + power, rel=1e-14)  # eq (39)
+    assert abf == pytest.approx(ed + g.c1 * e + power, rel=1e-14)
+
+
+# -- the interface: continuous (γ as ODE state) and sampled (γ advanced per sample) -------------
+@pytest.mark.parametrize("kind", KINDS)
+def test_step_outputs_with_current_gamma_then_advances_it(model, kind):
+    ctrl = make_controller(kind, model, Gains(gamma0=2.0))
+    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.zeros(2))
+    q, qd, dt = np.array([0.3, 0.2]), np.array([0.0, 0.1]), 1e-3
+    expected = ctrl.control(q, qd, ref, np.full(2, 2.0), dt)
+    assert np.array_equal(ctrl.gamma, [2.0, 2.0])  # control() leaves the state alone
+    out = ctrl.step(q, qd, ref, dt)
+    assert np.array_equal(out.dp, expected.dp) and np.array_equal(out.gamma, [2.0, 2.0])
+    assert ctrl.gamma == pytest.approx(2.0 + ctrl.gains.rho * np.abs(out.surface) * dt, rel=1e-15)
+    assert np.array_equal(ctrl.gamma_rate(out.surface), ctrl.gains.rho * np.abs(out.surface))
+    ctrl.set_gains(ctrl.gains.replace(k=3.0))
+    assert ctrl.gamma == pytest.approx(2.0 + ctrl.gains.rho * np.abs(out.surface) * dt)  # kept
+    ctrl.reset()
+    assert np.array_equal(ctrl.gamma, [2.0, 2.0])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_loop_gain_is_reported_per_joint(model, kind):
+    gains = Gains(gamma0=[1.0, 15.0])
+    ctrl = make_controller(kind, model, gains)
+    ref = Reference(np.zeros(2), np.zeros(2), np.zeros(2))
+    out = ctrl.step(np.array([0.1, 0.1]), np.zeros(2), ref, 1e-3)
+    expected = 1e-3 * (gains.k + np.array([1.0, 15.0]) / gains.phi_c)  # T_s (k + γ/φ_c)
+    assert out.loop_gain == pytest.approx(expected, rel=1e-14)
+    assert list(out.chatter_risk) == list(expected > CHATTER_LOOP_GAIN) == [False, True]
+    assert not np.any(ctrl.control(np.array([0.1, 0.1]), np.zeros(2), ref, ctrl.gamma).loop_gain)  # continuous
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_batched_gains_equal_separate_controllers_bit_for_bit(model, kind):
+    ks = np.array([[2.0], [6.0], [9.0]])  # one k per run, batch axis first
+    batch = make_controller(kind, model, Gains(k=ks, gamma0=1.0))
+    q = np.array([[0.3, 0.2], [0.1, -0.1], [-0.4, 0.5]])
+    qd = np.array([[0.0, 0.1], [1.0, -0.5], [0.2, 0.2]])
+    ref = Reference(np.array([0.2, 0.0]), np.array([0.5, 0.5]), np.array([-0.2, 1.0]))
+    out = batch.step(q, qd, ref, 1e-3)
+    for i, k in enumerate(ks[:, 0]):
+        single = make_controller(kind, model, Gains(k=k, gamma0=1.0))
+        one = single.step(q[i], qd[i], ref, 1e-3)
+        assert np.array_equal(out.dp[i], one.dp)
+        assert np.array_equal(batch.gamma[i], single.gamma)
+
+
+# -- valves ----------------------------------------------------------------------------------
+def test_valve_split_is_eq_31_per_muscle():
+    cmd = muscle_pressures(np.array([1e4, -2e4]), P0)
+    assert np.array_equal(cmd.pressures, [[3.6e5, 2.9e5], [3.0e5, 3.8e5]])
+    assert not np.any(cmd.clipped)
+
+
+def test_valve_clipping_is_reported():
+    dp = np.array([[4e5, 0.0], [-1e5, 1e3]])  # a batch of two
+    cmd = muscle_pressures(dp, P0, PressureLimits(0.0, 6e5))
+    assert np.all((cmd.pressures >= 0.0) & (cmd.pressures <= 6e5))
+    raw = P0 + dp[..., None] * np.array([1.0, -1.0])
+    assert np.array_equal(cmd.clipped, (raw < 0.0) | (raw > 6e5))
+    assert cmd.clipped.sum() == 2  # 7.5e5 → 6e5 and −1e5 → 0
+    assert np.array_equal(cmd.pressures[~cmd.clipped], raw[~cmd.clipped])
+
+
+def test_unlimited_valves_pass_everything_through():
+    cmd = muscle_pressures(np.array([-9e5, 9e5]), P0)
+    assert cmd.pressures.min() < 0 and not np.any(cmd.clipped)
+
+
+# -- validation -----------------------------------------------------------------------------
+@pytest.mark.parametrize("key, value", [
+    ("k1", 1.0), ("k1", 0.5), ("k2", 0.0), ("k2", 1.0), ("k2", 1.5), ("k2", -0.5),
+    ("c1", 0.0), ("c1", -20.0), ("c2", -1.0), ("k", 0.0), ("k", -6.0), ("rho", -30.0), ("rho", 0.0),
+    ("phi_c", 0.0), ("phi_c", -0.01), ("gamma0", -1.0), ("e_reg", 0.0), ("e_reg", 2.0),
+    ("c1", np.nan), ("k2", np.nan), ("rho", np.inf), ("c2", [1.0, -1.0]), ("gamma0", [0.0, np.nan]),
+])
+def test_invalid_gains_fail_with_the_key_and_range(key, value):
+    with pytest.raises(ValueError, match=rf"gains\.{key}: .* outside the allowed range"):
+        Gains(**{key: value})
+
+
+def test_paper_gains_are_section_5():
+    g = Gains.paper()
+    assert (g.c1, g.c2, g.k1, g.k2, g.k, g.rho, g.phi_c) == (20.0, 1.0, 1.4, 0.6, 6.0, 30.0, 0.01)
+    with pytest.raises(ValueError, match="gains.k1"):
+        g.replace(k1=0.9)
+
+
+@pytest.mark.parametrize("data, match", [
+    ({"kp": 1.0}, "unknown key"),
+    ({"k1": "fast"}, r"controller\.gains\.k1: expected a number"),
+    ({"c1": [20.0, -1.0]}, r"controller\.gains\.c1\[1\]"),
+    ({"kp": [1.0, 2.0]}, "unknown key"),
+    ({"k": True}, r"controller\.gains\.k"),
+])
+def test_invalid_gain_config_fails_with_the_key(data, match):
+    with pytest.raises(ConfigError, match=match):
+        Gains.from_mapping(data)
+
+
+def test_unknown_controller_lists_the_choices(model):
+    with pytest.raises(ValueError, match="afftsmc.*abftsmc|abftsmc.*afftsmc"):
+        make_controller("pid", model)
+
+
+@pytest.mark.parametrize("lo, hi", [(5e5, 1e5), (1e5, 1e5), (np.nan, None), (None, np.nan)])
+def test_invalid_pressure_limits_fail(lo, hi):
+    with pytest.raises(ValueError, match="pressure limits"):
+        PressureLimits(lo, hi)
+
+
+def test_nominal_model_rejects_non_finite_p0():
+    with pytest.raises(ValueError, match="p0 must be finite"):
+        NominalModel(PamManipulator.paper(), [[3e5, np.nan], [3e5, 3e5]])
+
+
+@pytest.fixture(scope="module")
+def paper_cfg(config_dir):
+    return load_config(config_dir / "paper.yaml")
+
+
+def test_controller_section_of_paper_yaml(paper_cfg):
+    cc = controller_config(paper_cfg)
+    assert cc.kind == "afftsmc" and cc.gains == Gains.paper()
+    assert np.array_equal(cc.p0, np.full((2, 2), 350e3))
+    assert (cc.limits.p_min, cc.limits.p_max) == (None, None)
+    ctrl = cc.build()
+    assert ctrl.name == "afftsmc" and np.array_equal(ctrl.gamma, [0.0, 0.0])
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"type": "pid"}, "controller.type"),
+    ({"p_max_pa": 0.0}, "controller.p_max_pa"),
+    ({"p_max_pa": -1e5}, "controller.p_max_pa"),
+    ({"p_min_pa": 5e5, "p_max_pa": 4e5}, "p_min < p_max"),
+    ({"p0_pa": [[3e5, 3e5], [3e5, 3e5], [3e5, 3e5]]}, "controller.p0_pa"),
+    ({"p0_pa": "high"}, "controller.p0_pa"),
+    ({"p0_pa": [[3e5, np.nan], [3e5, 3e5]]}, "controller.p0_pa"),
+    ({"gains": {"k2": 1.2}}, "controller.gains.k2"),
+    ({"gain": {}}, "unknown key"),
+])
+def test_invalid_controller_config_fails_clearly(paper_cfg, change, match):
+    cfg = copy.deepcopy(paper_cfg)
+    cfg["controller"].update(change)
+    with pytest.raises(ConfigError, match=match):
+        controller_config(cfg)
+
+
+def test_p0_forms():
+    assert np.array_equal(read_p0(2e5, 3, "p0"), np.full((3, 2), 2e5))
+    assert np.array_equal(read_p0([[1e5, 2e5], [3e5, 4e5]], 2, "p0"), [[1e5, 2e5], [3e5, 4e5]])
+    with pytest.raises(ConfigError, match="within ±1e7"):
+        read_p0(5e7, 2, "p0")
