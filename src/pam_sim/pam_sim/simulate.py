@@ -50,8 +50,13 @@ class SimSettings:
             raise ValueError(f"rate_hz must be > 0, got {self.rate_hz!r}")
         if self.method not in ODE_METHODS:
             raise ValueError(f"method must be one of {ODE_METHODS}, got {self.method!r}")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
+        number = isinstance(self.substeps, (int, float, np.integer, np.floating))
+        if not (number and float(self.substeps).is_integer() and self.substeps >= 1):
             raise ValueError(f"substeps must be a whole number ≥ 1, got {self.substeps!r}")
+        object.__setattr__(self, "substeps", int(self.substeps))  # 2.0 → 2: rk4 loops over range(substeps)
+        for name in ("rtol", "atol"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
     @property
     def period(self) -> float:
