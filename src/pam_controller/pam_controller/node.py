@@ -1,0 +1,280 @@
+"""The controller node: the sampled-data sliding-mode law over DDS.
+
+For every valid ``joint_states`` message it runs one
+:meth:`~pam_controller.sliding_mode.SlidingModeController.step` (period
+T_s = 1/control_rate_hz, as offline) against the desired sample matching the
+state's stamp, splits ΔP into per-muscle totals P0 ± ΔP clipped to
+[p_min_pa, p_max_pa] (:func:`~pam_controller.valves.muscle_pressures`) and publishes
+them on ``pressure_commands`` (Pa gauge, layout joint × muscle, right then left).
+
+Desired samples come from ``desired_trajectory`` (streamed segments or a whole plan),
+buffered by absolute time (:class:`~pam_interfaces.trajectory_buffer.TrajectoryBuffer`):
+the exact grid point when the stamp is on it, a linear interpolation otherwise. When a
+state's stamp is not covered yet, the state waits (the newest one only) up to
+``trajectory_wait_s`` of wall time for the stream; after that the controller holds
+position: the current q if no trajectory ever arrived, the last desired pose if the
+stream ended. Waiting, rather than holding at once, is what keeps lockstep runs
+deterministic when the trajectory node is discovered after the simulator.
+
+Malformed states (names, lengths, NaN/Inf, no velocities) and stale ones (stamp not
+newer than the last one used) are counted and ignored. Gains ``c1 c2 k1 k2 k rho phi_c
+gamma0`` and the limits ``p_min_pa``/``p_max_pa`` can be changed while running; an
+invalid value is rejected with the reason (γ keeps its value; ``gamma0`` only matters
+at a restart). ``/diagnostics`` (1 Hz) reports e [rad], s [rad/s], γ [rad/s²],
+compute time per step and overruns (compute time > T_s).
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any, Final
+
+import numpy as np
+
+from pam_interfaces import topics
+from pam_interfaces.command_guard import RateLimiter
+from pam_interfaces.diagnostics import Level, make_array, make_status
+from pam_interfaces.layout import MessageError, pack_pressures, unpack_desired, unpack_joint_state
+from pam_interfaces.node_support import config_defaults, declare, joint_names, node_config, run_node, steady_clock
+from pam_interfaces.params import ParamSpec
+from pam_interfaces.qos import qos_for
+from pam_interfaces.trajectory_buffer import Coverage, TrajectoryBuffer
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from .config import controller_config
+from .sliding_mode import ControlOutput, Reference
+from .valves import PressureLimits, muscle_pressures
+
+GAINS: Final = ("c1", "c2", "k1", "k2", "k", "rho", "phi_c", "gamma0")
+LIVE: Final = (*GAINS, "p_min_pa", "p_max_pa")
+"""Parameters that may change while the node runs."""
+CONTROLLER_PARAMETERS: Final = ("joint_names", "controller_type", "p0_pa", "control_rate_hz", *LIVE)
+TRAJECTORY_WAIT: Final = ParamSpec(
+    "trajectory_wait_s", "double", 2.0,
+    "Wall time a state waits for desired samples covering its stamp before the controller "
+    "holds position instead", "s", min=0.0, max=60.0, read_only=True,
+)
+WAIT_POLL_S: Final[float] = 0.005
+DIAGNOSTICS_PERIOD_S: Final[float] = 1.0
+
+
+class ControllerNode(Node):
+    """Sliding-mode controller over DDS (see the module docstring)."""
+
+    def __init__(self, node_name: str = "controller_node") -> None:
+        super().__init__(node_name)
+        _, cfg = node_config(self)
+        base = controller_config(cfg)
+        n = base.manipulator.dof
+        fixed = ("joint_names", "p0_pa", "control_rate_hz")
+        p = declare(self, CONTROLLER_PARAMETERS, config_defaults(cfg), fixed=fixed, local=(TRAJECTORY_WAIT,))
+        self._names = joint_names(p["joint_names"], n)
+        gains = base.gains.replace(**{g: p[g] for g in GAINS})
+        self._p0 = np.full((n, 2), p["p0_pa"])
+        self._limits = PressureLimits(p["p_min_pa"], p["p_max_pa"])
+        self._controller = dataclasses.replace(
+            base, kind=p["controller_type"], gains=gains, p0=self._p0, limits=self._limits).build()
+        self._period = 1.0 / p["control_rate_hz"]
+        self._wait_s = p["trajectory_wait_s"]
+        self._buffer = TrajectoryBuffer(n)
+        self.finished = False
+        self.exit_code = 0
+        self._last_stamp: float | None = None
+        self._pending: tuple[Any, float] | None = None
+        self._gap_since: float | None = None
+        self._hold: np.ndarray | None = None
+        self._last_out: ControlOutput | None = None
+        self._coverage = Coverage.EMPTY
+        self._warn = {k: RateLimiter(1.0) for k in ("state", "stale", "trajectory", "output")}
+        self._count = dict(states=0, commands=0, bad_states=0, stale_states=0, bad_trajectories=0,
+                           trajectories=0, bad_outputs=0, clipped=0, overruns=0, held=0)
+        self._compute = []  # seconds per step since the last diagnostics report
+        self.add_on_set_parameters_callback(self._check_live)
+        self.add_post_set_parameters_callback(self._apply_live)
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import JointTrajectory
+
+        self._pub = self.create_publisher(
+            Float64MultiArray, topics.PRESSURE_COMMANDS, qos_for(topics.PRESSURE_COMMANDS).to_rclpy())
+        self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS).to_rclpy())
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos_for(topics.JOINT_STATES).to_rclpy())
+        self.create_subscription(JointTrajectory, topics.DESIRED_TRAJECTORY, self._on_trajectory,
+                                 qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wait_timer = self.create_timer(WAIT_POLL_S, self._serve, clock=steady, autostart=False)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"{self._controller.name} for {n} joints {list(self._names)} at {p['control_rate_hz']:g} Hz, "
+            f"P0 = {p['p0_pa']:g} Pa, limits [{p['p_min_pa']:g}, {p['p_max_pa']:g}] Pa")
+
+    # ----------------------------------------------------------------- parameters
+    def _check_live(self, params: list[Any]) -> Any:
+        """Reject gain/limit changes the control law would refuse, with its reason."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        gains = {p.name: p.value for p in params if p.name in GAINS}
+        lo = next((p.value for p in params if p.name == "p_min_pa"), self._limits.p_min)
+        hi = next((p.value for p in params if p.name == "p_max_pa"), self._limits.p_max)
+        try:
+            self._controller.gains.replace(**gains)
+            PressureLimits(lo, hi)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_live(self, params: list[Any]) -> None:
+        gains = {p.name: p.value for p in params if p.name in GAINS}
+        if gains:
+            self._controller.set_gains(self._controller.gains.replace(**gains))
+        names = {p.name: p.value for p in params}
+        if "p_min_pa" in names or "p_max_pa" in names:
+            self._limits = PressureLimits(names.get("p_min_pa", self._limits.p_min),
+                                          names.get("p_max_pa", self._limits.p_max))
+        changed = ", ".join(f"{p.name} = {p.value}" for p in params if p.name in LIVE)
+        if changed:
+            self.get_logger().info(f"updated {changed}")
+
+    # ----------------------------------------------------------------- callbacks
+    def _warn_limited(self, kind: str, text: str) -> None:
+        allowed, suppressed = self._warn[kind].check(steady_clock())
+        if allowed:
+            extra = f" ({suppressed} similar suppressed)" if suppressed else ""
+            self.get_logger().warning(text + extra)
+
+    def _arm_time(self) -> float:
+        """"Now" on the arm's time line [s]: the newest state stamp (0 before the first state).
+
+        A zero-stamped plan ("start on receipt") starts there, so the controller needs no
+        ``/clock`` subscription: its time is the one of the states it answers, simulated
+        or real.
+        """
+        return 0.0 if self._last_stamp is None else self._last_stamp
+
+    def _on_trajectory(self, msg: Any) -> None:
+        try:
+            desired = unpack_desired(msg, self._names)
+        except MessageError as exc:
+            self._count["bad_trajectories"] += 1
+            self._warn_limited("trajectory", f"desired_trajectory ignored: {exc}")
+            return
+        self._buffer.add(desired, self._arm_time())
+        self._count["trajectories"] += 1
+        self._gap_since, self._hold = None, None
+        if self._pending is not None:
+            self._serve()
+
+    def _on_state(self, msg: Any) -> None:
+        start = time.perf_counter()
+        try:
+            state = unpack_joint_state(msg, self._names)
+        except MessageError as exc:
+            self._count["bad_states"] += 1
+            self._warn_limited("state", f"joint_states ignored: {exc}")
+            return
+        if self._last_stamp is not None and state.stamp_s <= self._last_stamp:
+            self._count["stale_states"] += 1
+            self._warn_limited("stale", f"joint_states stamped {state.stamp_s:.9f} s ignored: not newer "
+                                        f"than the last one used ({self._last_stamp:.9f} s)")
+            return
+        self._last_stamp = state.stamp_s
+        self._count["states"] += 1
+        self._pending = (state, start)
+        self._serve()
+
+    def _serve(self) -> None:
+        """Answer the pending state if a desired sample is available (or waiting is over)."""
+        if self._pending is None:
+            self._wait_timer.cancel()
+            return
+        state, start = self._pending
+        ref = self._reference(state)
+        if ref is None:
+            if self._wait_timer.is_canceled():
+                self._wait_timer.reset()
+            return
+        self._pending = None
+        self._wait_timer.cancel()
+        self._command(state, ref, start if self._gap_since is None else time.perf_counter())
+
+    def _reference(self, state: Any) -> Reference | None:
+        sample, self._coverage = self._buffer.sample(state.stamp_s)
+        if sample is not None:
+            self._gap_since, self._hold = None, None
+            return Reference(*sample)
+        now = steady_clock()
+        if self._gap_since is None:
+            self._gap_since = now
+        if now - self._gap_since < self._wait_s:
+            return None
+        if self._hold is None:
+            last = self._buffer.last_position()
+            self._hold = state.q.copy() if last is None else last
+            self.get_logger().warning(
+                f"no desired sample for t = {state.stamp_s:.6f} s after {self._wait_s:g} s; holding "
+                f"{'the current position' if last is None else 'the last desired position'} "
+                f"{np.round(self._hold, 4).tolist()} rad")
+        self._count["held"] += 1
+        zero = np.zeros_like(self._hold)
+        return Reference(self._hold.copy(), zero, zero.copy())
+
+    def _command(self, state: Any, ref: Reference, start: float) -> None:
+        out = self._controller.step(state.q, state.qd, ref, self._period)
+        cmd = muscle_pressures(out.dp, self._p0, self._limits)
+        try:
+            msg = pack_pressures(cmd.pressures)
+        except MessageError as exc:
+            self._count["bad_outputs"] += 1
+            self._warn_limited("output", f"control law produced no valid command ({exc}); nothing sent, "
+                                         "the valve side's watchdog will apply its safe state")
+            if not np.all(np.isfinite(self._controller.gamma)):
+                self._controller.reset()
+            return
+        self._pub.publish(msg)
+        elapsed = time.perf_counter() - start
+        self._compute.append(elapsed)
+        self._count["commands"] += 1
+        self._count["clipped"] += int(cmd.clipped.any())
+        self._count["overruns"] += int(elapsed > self._period)
+        self._last_out = out
+        self._buffer.prune(state.stamp_s)
+
+    def _on_diagnostics(self) -> None:
+        values: dict[str, Any] = {"controller": self._controller.name, "coverage": self._coverage.value,
+                                  "waiting": self._pending is not None, "holding": self._hold is not None,
+                                  **self._count}
+        if self._compute:
+            c = np.asarray(self._compute) * 1e6
+            values.update(compute_mean_us=float(c.mean()), compute_max_us=float(c.max()))
+        self._compute = []
+        end = self._buffer.end_s
+        if end is not None and self._last_stamp is not None:
+            values["lookahead_s"] = end - self._last_stamp
+        if self._last_out is not None:
+            for key, arr in (("e_rad", self._last_out.error), ("s_rad_s", self._last_out.surface),
+                             ("gamma_rad_s2", self._last_out.gamma)):
+                for name, v in zip(self._names, np.ravel(arr)):
+                    values[f"{key}[{name}]"] = float(v)
+        level = Level.WARN if (self._hold is not None or self._count["overruns"]) else Level.OK
+        message = "holding position (no desired sample)" if self._hold is not None else f"tracking ({self._coverage.value})"
+        self._pub_diag.publish(make_array(
+            [make_status(f"{self.get_name()}: controller", level, message, values)],
+            self.get_clock().now().to_msg()))
+
+    def close(self) -> None:
+        """Log the counters (the controller drives nothing itself)."""
+        self.get_logger().info(f"stopped: {self._count}")
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console entry point ``controller_node`` (``ros2 run pam_controller controller_node``)."""
+    return run_node(ControllerNode, "controller_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

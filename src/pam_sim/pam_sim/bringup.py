@@ -1,0 +1,197 @@
+"""``pam-arm up``: the simulator, controller and trajectory nodes as three processes.
+
+Separate processes rather than one multi-node process, so that
+
+* a crash (or a kill) of one node cannot take the others down: the simulator's
+  watchdog then applies its safe state, exactly as a valve driver would on a real arm;
+* the simulator can be replaced by a valve driver on the real arm without touching
+  the controller (the controller never talks to the simulator directly, only to
+  ``pressure_commands`` / ``joint_states``);
+* each node spins its own single-threaded executor on its own core time.
+
+The nodes are started as ``python -m <module> --ros-args -p ...`` with this
+interpreter (the same modules as the ``ros2 run`` executables), trajectory and
+controller first, simulator last. In lockstep the controller and trajectory nodes run
+with ``use_sim_time`` (the simulator owns ``/clock``) and ``--duration`` is simulation
+time; in realtime it is wall-clock time. The simulator ends the run itself (parameter
+``duration_s``); then, on Ctrl-C or SIGTERM, every node is asked to stop (SIGINT) and
+killed if it has not within a few seconds. Exit code 0 after a clean end or a requested
+stop, otherwise that of the first node that failed (1 if it died by a signal).
+
+DDS discovery: unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is already set, the nodes get
+``LOCALHOST``, so nothing leaves the machine by default. ``ROS_DOMAIN_ID`` is inherited.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Final, NamedTuple
+
+from pam_interfaces import topics
+
+from .scenario import default_config_path, load_scenario
+
+STOP_TIMEOUT_S: Final[float] = 5.0
+POLL_S: Final[float] = 0.1
+
+
+class NodeProcess(NamedTuple):
+    """A node to start: its name and command line."""
+
+    name: str
+    argv: list[str]
+
+
+MODULES: Final[dict[str, str]] = {
+    "trajectory_node": "pam_sim.trajectory_node",
+    "controller_node": "pam_controller.node",
+    "sim_node": "pam_sim.sim_node",
+    "valve_driver": "pam_sim.valve_driver",
+}
+"""Node name → module run with ``python -m`` (the ``ros2 run`` executables' code)."""
+
+
+def node_command(name: str, parameters: dict[str, Any], python: str = sys.executable) -> NodeProcess:
+    """Command line running node ``name`` with ``-p key:=value`` for every parameter.
+
+    Floats are written with a decimal point and lists in YAML flow style, so rclpy
+    types them as doubles / arrays.
+    """
+    argv = [python, "-m", MODULES[name], "--ros-args"]
+    for key, value in parameters.items():
+        argv += ["-p", f"{key}:={_param_text(value)}"]
+    return NodeProcess(name, argv)
+
+
+def _param_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_param_text(v) for v in value) + "]"
+    return str(value)
+
+
+def node_commands(config: Path, mode: str, duration_s: float,
+                  extra: dict[str, dict[str, Any]] | None = None) -> list[NodeProcess]:
+    """Command lines of the graph, in start order (simulator last).
+
+    ``extra`` adds or overrides parameters per node name (e.g. tests, benchmarks).
+    """
+    extra = extra or {}
+    sim_time = mode == "lockstep"
+    base = {
+        "trajectory_node": {"use_sim_time": sim_time},
+        "controller_node": {},
+        "sim_node": {"mode": mode, "duration_s": float(duration_s)},
+    }
+    return [node_command(name, {"config_file": str(config), **params, **extra.get(name, {})})
+            for name, params in base.items()]
+
+
+def node_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The nodes' environment: ``base`` (default ``os.environ``) with loopback discovery by default."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return env
+
+
+def describe_graph(mode: str) -> str:
+    """Human-readable list of the topics and services of the graph."""
+    lines = [f"topics ({mode}; relative names resolve in the nodes' namespace, '/' here):"]
+    for spec in topics.TOPICS.values():
+        if spec.name == topics.CLOCK and mode != "lockstep":
+            continue
+        lines.append(f"  {spec.name:<20} {spec.type_name:<38} from {spec.publisher}")
+    lines.append(f"services: /sim_node/{topics.ESTOP_SERVICE[2:]}, /sim_node/{topics.RESET_SERVICE[2:]} (std_srvs/srv/Trigger)")
+    return "\n".join(lines)
+
+
+def stop_all(procs: dict[str, subprocess.Popen[Any]], timeout_s: float = STOP_TIMEOUT_S) -> None:
+    """SIGINT every running node, wait up to ``timeout_s``, then SIGKILL the rest."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            print(f"pam-arm up: {name} did not stop within {timeout_s:g} s; killing it", file=sys.stderr)
+            proc.kill()
+            proc.wait()
+
+
+def supervise(procs: dict[str, subprocess.Popen[Any]], end_node: str | None) -> int:
+    """Wait until ``end_node`` exits with 0 (normal end) or any node exits otherwise.
+
+    Returns
+    -------
+    int
+        0 for the normal end, else the failing node's exit code (1 if killed by a signal).
+    """
+    while True:
+        for name, proc in procs.items():
+            code = proc.poll()
+            if code is None:
+                continue
+            if code == 0 and name == end_node:
+                print(f"pam-arm up: {name} finished the run", flush=True)
+                return 0
+            print(f"pam-arm up: {name} exited unexpectedly with code {code}; stopping the graph",
+                  file=sys.stderr, flush=True)
+            return code if code > 0 else 1
+        time.sleep(POLL_S)
+
+
+class _Terminated(Exception):
+    """SIGTERM received."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pam-arm up``."""
+    parser.add_argument("--config", type=Path, default=None,
+                        help="YAML configuration (default: config/paper.yaml)")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                        help="lockstep: the simulator steps once per command and owns /clock; "
+                             "realtime: wall-clock paced (default: lockstep)")
+    parser.add_argument("--duration", type=float, default=0.0, metavar="S",
+                        help="run length [s] (simulation time in lockstep); 0 = until Ctrl-C (default)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the graph, supervise it, stop it; see the module docstring for exit codes."""
+    if not (args.duration >= 0.0 and args.duration < float("inf")):
+        raise SystemExit(f"pam-arm up: --duration must be a finite number >= 0, got {args.duration!r}")
+    config = (args.config or default_config_path()).resolve()
+    scenario = load_scenario(config)  # fail fast on an invalid file (ConfigError -> exit 2)
+    env = node_environment()
+    procs: dict[str, subprocess.Popen[Any]] = {}
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        for node in node_commands(config, args.mode, args.duration):
+            procs[node.name] = subprocess.Popen(node.argv, env=env)
+        print(f"pam-arm up: {args.mode} graph of {scenario.dof} joints from {config}", flush=True)
+        for name, proc in procs.items():
+            print(f"  {name:<16} pid {proc.pid}", flush=True)
+        print(describe_graph(args.mode), flush=True)
+        print(f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')} "
+              f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
+              + ("stops after the duration" if args.duration else "Ctrl-C to stop"), flush=True)
+        return supervise(procs, "sim_node" if args.duration else None)
+    except (KeyboardInterrupt, _Terminated):
+        print("pam-arm up: stopping", flush=True)
+        return 0
+    finally:
+        stop_all(procs)
+        signal.signal(signal.SIGTERM, previous)

@@ -1,0 +1,173 @@
+"""The trajectory node: streams the desired trajectory on the control grid.
+
+The reference is one of :mod:`pam_sim.reference` (``sinusoid`` — by default the paper's
+q_d = [sin t, 0.25 sin 2t] —, ``hold`` or ``quintic`` waypoints), built by
+:func:`~pam_sim.reference.reference_from_config` from the ``trajectory`` section of
+``config_file`` with any of the parameters below overriding its keys. Every
+``publish_period_s`` (of the node's clock, so it follows ``use_sim_time``) the node
+publishes the next segment of samples q_d(k·T_s), q̇_d, q̈_d at the grid times k·T_s,
+T_s = 1/control_rate_hz, up to ``window_s`` ahead of now; each sample is published once,
+and ``desired_trajectory`` is transient-local, so a late controller still receives the
+recent segments. The samples are computed exactly as the offline loop computes
+``reference(k·T_s)``, so a controller on the same grid uses bit-identical references.
+
+Time origin: with ``use_sim_time`` (lockstep; the simulator owns ``/clock``) t = 0 is
+simulation time 0, so a restarted trajectory node resumes the same plan; on the wall
+clock t = 0 is the moment the node starts. Segment stamps are the absolute time of their
+first point (``time_from_start`` relative to it).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any, Final
+
+import numpy as np
+
+from pam_interfaces import topics
+from pam_interfaces.diagnostics import Level, make_array, make_status
+from pam_interfaces.layout import pack_desired
+from pam_interfaces.node_support import config_defaults, declare, joint_names, node_config, run_node
+from pam_interfaces.params import ParameterError, ParamSpec
+from pam_interfaces.qos import qos_for
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from .reference import reference_from_config
+
+TRAJECTORY_TYPE: Final = ParamSpec(
+    "trajectory_type", "string", "sinusoid",
+    "Reference: 'sinusoid' (offset + amplitude·sin(frequency·t + phase) per joint), 'hold' "
+    "(step to position_rad) or 'quintic' (rest-to-rest quintic through points_rad at times_s)",
+    choices=("sinusoid", "hold", "quintic"), read_only=True,
+)
+WINDOW: Final = ParamSpec("window_s", "double", 0.5, "Look-ahead of the published samples", "s",
+                          min=0.0, max=60.0, min_exclusive=True, read_only=True)
+PUBLISH_PERIOD: Final = ParamSpec("publish_period_s", "double", 0.1, "Period of the segment publication "
+                                  "(node clock)", "s", min=0.0, max=10.0, min_exclusive=True, read_only=True)
+ARRAY_PARAMETERS: Final[dict[str, str]] = {
+    "amplitude_rad": "sinusoid amplitude per joint [rad]",
+    "frequency_rad_s": "sinusoid angular frequency per joint [rad/s]",
+    "phase_rad": "sinusoid phase per joint [rad]",
+    "offset_rad": "sinusoid offset per joint [rad]",
+    "position_rad": "hold position per joint [rad]",
+    "times_s": "quintic waypoint times, strictly increasing [s]",
+    "points_rad": "quintic waypoints, row-major (waypoint, joint) [rad]",
+}
+"""Per-joint array parameters; unset ones keep the config file's value (or its default)."""
+MAX_POINTS: Final[int] = 5000
+"""Most samples in one segment message (a long stall is caught up over several)."""
+
+
+def trajectory_section(config_section: Any, kind: str, overrides: dict[str, list[float]], n: int) -> dict[str, Any]:
+    """The ``trajectory`` config section with the node's parameter overrides applied.
+
+    Keys of the config section belong to its own type; when ``kind`` differs they are
+    dropped. ``points_rad`` arrives flat and is reshaped to (k, n) rows.
+    """
+    section = dict(config_section or {})
+    if section.get("type", "sinusoid") != kind:
+        section = {}
+    section["type"] = kind
+    for key, value in overrides.items():
+        if key == "points_rad":
+            if len(value) % n:
+                raise ParameterError(key, value, f"a multiple of {n} values (one row per waypoint)")
+            value = [list(value[i:i + n]) for i in range(0, len(value), n)]
+        section[key] = list(value)
+    return section
+
+
+class TrajectoryNode(Node):
+    """Desired-trajectory streamer (see the module docstring)."""
+
+    def __init__(self, node_name: str = "trajectory_node") -> None:
+        super().__init__(node_name)
+        _, cfg = node_config(self)
+        traj_cfg = cfg.get("trajectory") or {}
+        defaults = {**config_defaults(cfg), "trajectory_type": traj_cfg.get("type", "sinusoid")}
+        n = len(defaults.get("joint_names") or topics.default_joint_names())
+        p = declare(self, ("joint_names", "control_rate_hz"), defaults, fixed=("joint_names", "control_rate_hz"),
+                    local=(TRAJECTORY_TYPE, WINDOW, PUBLISH_PERIOD))
+        self._names = joint_names(p["joint_names"], n)
+        overrides = {}
+        for key, text in ARRAY_PARAMETERS.items():
+            value = self.declare_parameter(key, Parameter.Type.DOUBLE_ARRAY, _array_descriptor(text)).value
+            if value is not None:
+                overrides[key] = [float(v) for v in value]
+        section = trajectory_section(traj_cfg, p["trajectory_type"], overrides, n)
+        self._reference = reference_from_config(section, n)
+        self._kind = p["trajectory_type"]
+        self._period = 1.0 / p["control_rate_hz"]
+        self._window = p["window_s"]
+        self.finished = False
+        self.exit_code = 0
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._origin = 0.0 if sim_time else self._now()
+        self._k_next: int | None = None
+        self._segments = 0
+        self._points = 0
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from trajectory_msgs.msg import JointTrajectory
+
+        self._pub = self.create_publisher(
+            JointTrajectory, topics.DESIRED_TRAJECTORY, qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
+        self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS).to_rclpy())
+        self.create_timer(p["publish_period_s"], self._on_timer)
+        self.create_timer(1.0, self._on_diagnostics)
+        self._publish_until(self._now())
+        self.get_logger().info(
+            f"streaming a {self._kind} reference for {list(self._names)} on a {p['control_rate_hz']:g} Hz grid, "
+            f"{self._window:g} s ahead ({'simulation' if sim_time else 'wall-clock'} time)")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_timer(self) -> None:
+        self._publish_until(self._now())
+
+    def _publish_until(self, now_s: float) -> None:
+        """Publish the samples from the next unpublished grid index to ``now_s + window_s``."""
+        rel = now_s - self._origin
+        if self._k_next is None:
+            self._k_next = max(0, math.ceil(rel / self._period - 1e-9))
+        k_end = min(math.floor((rel + self._window) / self._period), self._k_next + MAX_POINTS - 1)
+        if k_end < self._k_next:
+            return
+        ks = np.arange(self._k_next, k_end + 1)
+        samples = [self._reference(float(k) * self._period) for k in ks]
+        q, qd, qdd = (np.array([getattr(s, f) for s in samples]) for f in ("q", "qd", "qdd"))
+        stamp = self._origin + self._k_next * self._period
+        self._pub.publish(pack_desired(self._names, (ks - self._k_next) * self._period, q, qd, qdd, stamp))
+        self._k_next = k_end + 1
+        self._segments += 1
+        self._points += ks.size
+
+    def _on_diagnostics(self) -> None:
+        ahead = (self._k_next or 0) * self._period - (self._now() - self._origin)
+        values = {"type": self._kind, "segments": self._segments, "points": self._points,
+                  "published_until_s": (self._k_next or 0) * self._period, "lookahead_s": ahead}
+        level = Level.OK if ahead > 0 else Level.WARN
+        self._pub_diag.publish(make_array(
+            [make_status(f"{self.get_name()}: trajectory", level, f"{self._kind}, {ahead:.3f} s ahead", values)],
+            self.get_clock().now().to_msg()))
+
+    def close(self) -> None:
+        """Nothing to bring to a safe state."""
+
+
+def _array_descriptor(text: str) -> Any:
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return ParameterDescriptor(description=f"{text}; unset = the config file's value", read_only=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console entry point ``trajectory_node`` (``ros2 run pam_sim trajectory_node``)."""
+    return run_node(TrajectoryNode, "trajectory_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
