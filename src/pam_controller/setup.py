@@ -5,7 +5,9 @@ package_name = 'pam_controller'
 # The one place for executables. `ros2 run pam_controller NAME` runs lib/pam_controller/NAME, so add
 # nodes as 'NAME = pam_controller.MODULE:main' with an underscored NAME (e.g. 'some_node').
 ENTRY_POINTS = {
-    'console_scripts': [],
+    'console_scripts': [
+        'controller_node = pam_controller.node:main',
+    ],
 }
 
 setup(

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("pam_sim.experiment", "run the paper's Section 5 experiment offline (no ROS)"),
     "record": ("pam_sim.recorder", "record topics into a rosbag2 bag (MCAP or sqlite3)"),
     "echo": ("pam_sim.echo", "print live messages of a topic (like ros2 topic echo)"),
+    "up": ("pam_sim.bringup", "start the simulator, controller and trajectory nodes (ROS 2 graph)"),
     "report": ("pam_sim.report", "metrics and figures of recorded runs (rosbag2 bags)"),
 }
 
