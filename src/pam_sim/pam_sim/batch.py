@@ -38,7 +38,7 @@ import numpy as np
 from pam_controller import make_controller
 from pam_controller.gains import Gains
 from pam_controller.nominal import NominalModel
-from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
+from pam_controller.sliding_mode import CHATTER_LOOP_GAIN, SlidingModeController
 
 from .disturbance import HarmonicDisturbance
 from .plant import Plant
@@ -369,14 +369,18 @@ def _retire_check(plant: Plant, x: np.ndarray, gamma: np.ndarray, window: tuple[
     return ~(np.all(inside, axis=-1) & np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(gamma), axis=-1))
 
 
-def _simulate_chunk(base: Scenario, draws: Draws) -> BatchResult:
+def _build(base: Scenario, draws: Draws) -> tuple[Plant, SlidingModeController]:
+    """The batched plant and controller of ``draws`` (ValueError on invalid per-run values)."""
+    man = base.control.manipulator.with_pre_contraction(draws.pre_contraction)
+    controller = make_controller(base.control.kind, NominalModel(man, draws.p0), draws.gains_of())
+    disturbance = HarmonicDisturbance(draws.amplitude, base.disturbance.frequency, draws.phase)
+    return Plant(man, base.actuators, disturbance, draws.mass_factor), controller
+
+
+def _simulate_chunk(base: Scenario, draws: Draws, plant: Plant, controller: SlidingModeController) -> BatchResult:
     """All runs of ``draws`` stepped together (the heart of :func:`run_batch`)."""
     start = time.perf_counter()
-    man = base.control.manipulator.with_pre_contraction(draws.pre_contraction)
-    gains = draws.gains_of()
-    controller = make_controller(base.control.kind, NominalModel(man, draws.p0), gains)
-    disturbance = HarmonicDisturbance(draws.amplitude, base.disturbance.frequency, draws.phase)
-    plant = Plant(man, base.actuators, disturbance, draws.mass_factor)
+    man = plant.manipulator
     settings = base.settings
     x0 = plant.initial_state(draws.q0, draws.qd0, draws.p0)
     gamma0 = np.broadcast_to(controller.initial_gamma(), draws.q0.shape).copy()
@@ -423,8 +427,9 @@ def _metric_shapes(n: int) -> dict[str, tuple[int, ...]]:
 def _run_chunk(base: Scenario, draws: Draws) -> BatchResult:
     """:func:`_simulate_chunk`, bisecting around runs whose model evaluation raises ValueError
     (left the muscle geometry within one sample despite the retire check)."""
+    parts = _build(base, draws)
     try:
-        return _simulate_chunk(base, draws)
+        return _simulate_chunk(base, draws, *parts)
     except ValueError:
         if len(draws) == 1:
             n = draws.dof

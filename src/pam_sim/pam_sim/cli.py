@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "echo": ("pam_sim.echo", "print live messages of a topic (like ros2 topic echo)"),
     "up": ("pam_sim.bringup", "start the simulator, controller and trajectory nodes (ROS 2 graph)"),
     "report": ("pam_sim.report", "metrics and figures of recorded runs (rosbag2 bags)"),
+    "tune": ("pam_sim.tune", "tune controller gains (and P0, pre-contraction) under constraints"),
+    "robustness": ("pam_sim.robustness", "Monte-Carlo robustness of both controllers (ISE spread, violations)"),
 }
 
 

@@ -1,0 +1,387 @@
+"""``pam-arm tune``: controller gains (optionally P0 and pre-contraction) by constrained optimisation.
+
+The paper tuned its gains "by trial and error". Here scipy's differential evolution searches the
+shared scalar gains c1, c2, k1, k2, k, ρ, φ_c (γ0 and ε stay as configured), and on request one
+P0 for every muscle [Pa gauge] and a scale on every joint's pre-contraction ΔL0. Each candidate
+is simulated on a fixed set of plant draws (mass error, disturbance amplitude and phase; draw 0
+is the scenario itself) in one batch per generation (:mod:`pam_sim.batch`).
+
+Cost (``--cost``): ``ise`` = Σ_j w_j ISE_j [deg²·s]; ``weighted`` adds energy_weight·Σ_j ∫|ΔP_j| dt
+(∫|ΔP| dt in Pa·s), aggregated over the draws by their mean or worst value (``--aggregate``).
+
+Constraints, on every draw: commanded muscle pressures within [0, p_max] (gauge: a valve cannot
+go below atmosphere nor above supply); in ``physical`` mode no model muscle force below 0 (no
+slack); the sampled boundary layer's loop gain T_s·(k + γ/φ_c) ≤ CHATTER_LOOP_GAIN at the chosen
+rate over the whole run; no run leaving the model's range. A candidate violating any of them
+scores INFEASIBLE + its total violation, so every feasible candidate beats every infeasible one
+and infeasible ones compete on how far they miss (Deb's rule as a penalty).
+
+Output: a copy of the input config with the tuned ``controller.gains`` (and ``p0_pa``,
+``joints[i].pre_contraction_m``, ``simulation.rate_hz``), which ``load_scenario`` and the
+controller node's ``config_file`` load as is, and a short report comparing tuned and configured
+(for config/paper.yaml: the paper's) settings on the scenario in both actuator modes.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+import numpy as np
+
+from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
+from pam_model.config import ConfigError, load_config
+
+from .batch import BatchResult, Draws, monte_carlo_draws, run_batch
+from .plant import ACTUATOR_MODES
+from .scenario import Scenario, default_config_path, scenario_from_config
+
+#: Score floor of an infeasible candidate (feasible costs are capped just below it).
+INFEASIBLE = 1e6
+COSTS = ("ise", "weighted")
+AGGREGATES = ("mean", "worst")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One searched quantity: ``name``, bounds [low, high] and whether it is searched in log10."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+
+    def encode(self, value: Any) -> np.ndarray:
+        """Search coordinate of ``value`` (clipped into the bounds)."""
+        v = np.clip(np.asarray(value, dtype=float), self.low, self.high)
+        return np.log10(v) if self.log else v
+
+    def decode(self, z: Any) -> np.ndarray:
+        """Value of search coordinate ``z``."""
+        z = np.asarray(z, dtype=float)
+        return 10.0**z if self.log else z
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """Search-coordinate bounds."""
+        return (float(self.encode(self.low)), float(self.encode(self.high)))
+
+
+#: Gain search space (units: see pam_controller.gains); it contains the paper's values.
+GAIN_SPACE = (
+    Parameter("c1", 1.0, 100.0, log=True),
+    Parameter("c2", 0.1, 20.0, log=True),
+    Parameter("k1", 1.05, 2.5),
+    Parameter("k2", 0.2, 0.95),
+    Parameter("k", 0.5, 60.0, log=True),
+    Parameter("rho", 0.5, 300.0, log=True),
+    Parameter("phi_c", 0.002, 0.5, log=True),
+)
+#: Pre-contraction scale bounds (× the configured ΔL0 of every joint).
+PRE_SCALE = Parameter("pre_scale", 0.5, 1.2)
+
+
+def p0_parameter(p_max: float) -> Parameter:
+    """P0 [Pa gauge] searched within [0.1, 0.9]·p_max."""
+    return Parameter("p0_pa", 0.1 * p_max, 0.9 * p_max)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Per-run cost: ``kind`` 'ise' = Σ_j w_j ISE_j [deg²·s]; 'weighted' adds
+    ``energy_weight`` [deg²·s per Pa·s] × Σ_j ∫|ΔP_j| dt [Pa·s]."""
+
+    kind: str = "ise"
+    joint_weights: Optional[tuple[float, ...]] = None
+    energy_weight: float = 1e-5
+
+    def __post_init__(self) -> None:
+        if self.kind not in COSTS:
+            raise ConfigError(f"cost must be one of {COSTS}, got {self.kind!r}")
+        if self.joint_weights is not None and any(not np.isfinite(w) or w < 0 for w in self.joint_weights):
+            raise ConfigError(f"joint weights must be finite and ≥ 0, got {self.joint_weights}")
+        if not (np.isfinite(self.energy_weight) and self.energy_weight >= 0):
+            raise ConfigError(f"energy weight must be finite and ≥ 0, got {self.energy_weight}")
+
+    def __call__(self, result: BatchResult) -> np.ndarray:
+        cost = result.total_ise(self.joint_weights)
+        if self.kind == "weighted":
+            cost = cost + self.energy_weight * np.sum(result["energy_abs_pas"], axis=-1)
+        return cost
+
+
+@dataclass
+class Evaluation:
+    """Scores of S candidates over D draws: ``cost`` and ``violation`` aggregated per candidate
+    (S,), ``violations`` per constraint (S,), ``score`` the penalised objective."""
+
+    cost: np.ndarray
+    violation: np.ndarray
+    violations: dict[str, np.ndarray]
+    score: np.ndarray
+    result: BatchResult
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Candidates meeting every constraint on every draw."""
+        return self.violation == 0.0
+
+
+def candidate_draws(draws: Draws, params: Mapping[str, np.ndarray]) -> Draws:
+    """Draws for S candidates × D draws (candidate-major): ``params`` maps gain names, 'p0_pa'
+    and 'pre_scale' to (S,) values replacing the draws' own."""
+    sizes = {np.size(v) for v in params.values()}
+    if len(sizes) != 1:
+        raise ValueError(f"every parameter needs the same number of candidates, got sizes {sorted(sizes)}")
+    s, d = sizes.pop(), len(draws)
+    table = draws.take(np.tile(np.arange(d), s))
+    each = {k: np.repeat(np.asarray(v, dtype=float).ravel(), d) for k, v in params.items()}
+    changes: dict[str, Any] = {f"gain_{k}": v[:, None] for k, v in each.items() if k in draws.gains}
+    if "p0_pa" in each:
+        changes["p0"] = each["p0_pa"][:, None, None]
+    if "pre_scale" in each:
+        changes["pre_contraction"] = table.pre_contraction * each["pre_scale"][:, None]
+    return table.replace(**changes, index=np.arange(s * d))
+
+
+def evaluate(
+    base: Scenario, draws: Draws, params: Mapping[str, np.ndarray], cost: Cost, aggregate: str = "mean",
+    workers: Optional[int] = None,
+) -> Evaluation:
+    """Simulate every candidate of ``params`` on every draw and score it (see module docstring)."""
+    if aggregate not in AGGREGATES:
+        raise ConfigError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+    table = candidate_draws(draws, params)
+    result = run_batch(base, table, workers=workers)
+    d = len(draws)
+    per_run = cost(result).reshape(-1, d)
+    agg = per_run.mean(axis=1) if aggregate == "mean" else per_run.max(axis=1)
+    parts = {k: v.reshape(-1, d).max(axis=1) for k, v in result.violations(base.actuators.p_max, base.actuators.mode == "physical").items()}
+    violation = np.sum(list(parts.values()), axis=0)
+    agg = np.where(np.isfinite(agg), agg, INFEASIBLE)
+    score = np.where(violation > 0.0, INFEASIBLE + violation, np.minimum(agg, 0.999 * INFEASIBLE))
+    return Evaluation(agg, violation, parts, score, result)
+
+
+@dataclass
+class TuneResult:
+    """Best parameters found (name -> value), their evaluation and the search history."""
+
+    params: dict[str, float]
+    best: Evaluation
+    generations: int
+    evaluations: int
+    elapsed_s: float
+    message: str
+
+
+def tune(
+    base: Scenario,
+    draws: Draws,
+    space: Sequence[Parameter],
+    cost: Cost,
+    *,
+    aggregate: str = "mean",
+    popsize: int = 6,
+    maxiter: int = 12,
+    seed: int = 0,
+    workers: Optional[int] = None,
+    start: Optional[Mapping[str, float]] = None,
+    progress: Optional[Callable[[str], None]] = None,
+) -> TuneResult:
+    """Differential evolution over ``space`` (population popsize × dims, ``maxiter`` generations,
+    each generation one batch); deterministic for a given ``seed``. ``start`` seeds one member."""
+    from scipy.optimize import differential_evolution
+
+    space = tuple(space)
+    clock = time.perf_counter()
+    state = {"generation": 0, "evaluations": 0, "best": np.inf}
+
+    def decode(z: np.ndarray) -> dict[str, np.ndarray]:
+        z = np.asarray(z, dtype=float).reshape(len(space), -1)  # (dims, S)
+        return {p.name: p.decode(z[i]) for i, p in enumerate(space)}
+
+    def objective(z: np.ndarray) -> np.ndarray:
+        ev = evaluate(base, draws, decode(z), cost, aggregate, workers)
+        state["evaluations"] += len(ev.score)
+        state["best"] = min(state["best"], float(np.min(ev.score)))
+        if progress is not None:
+            best = state["best"]
+            text = f"cost {best:.4g}" if best < INFEASIBLE else f"infeasible, violation {best - INFEASIBLE:.3g}"
+            progress(f"generation {state['generation']:3d}/{maxiter}: {int(ev.feasible.sum()):3d}/{len(ev.score)} feasible, "
+                     f"best {text}  ({time.perf_counter() - clock:.1f} s)")
+        state["generation"] += 1
+        return ev.score
+
+    x0 = None if start is None else np.array([p.encode(start[p.name]) for p in space])
+    res = differential_evolution(
+        objective, [p.bounds for p in space], maxiter=maxiter, popsize=popsize, rng=seed, polish=False,
+        vectorized=True, updating="deferred", x0=x0, init="latinhypercube", tol=0.0,  # the budget decides
+    )
+    params = {k: float(v[0]) for k, v in decode(res.x).items()}
+    best = evaluate(base, draws, {k: np.array([v]) for k, v in params.items()}, cost, aggregate, workers)
+    return TuneResult(params, best, state["generation"], state["evaluations"], time.perf_counter() - clock, str(res.message))
+
+
+def rounded(params: Mapping[str, float], digits: int = 6) -> dict[str, float]:
+    """Values rounded to ``digits`` significant digits (what the YAML file holds)."""
+    return {k: float(f"{v:.{digits}g}") for k, v in params.items()}
+
+
+def baseline_params(base: Scenario, space: Sequence[Parameter]) -> dict[str, float]:
+    """The scenario's own values of the searched quantities (first joint/muscle where per-joint)."""
+    gains = base.control.gains
+    out = {p.name: float(np.ravel(getattr(gains, p.name))[0]) for p in space if hasattr(gains, p.name)}
+    if any(p.name == "p0_pa" for p in space):
+        out["p0_pa"] = float(np.ravel(base.control.p0)[0])
+    if any(p.name == "pre_scale" for p in space):
+        out["pre_scale"] = 1.0
+    return out
+
+
+def tuned_config(cfg: Mapping[str, Any], params: Mapping[str, float], rate_hz: float) -> dict[str, Any]:
+    """A copy of config mapping ``cfg`` with the tuned values written in."""
+    out = copy.deepcopy(dict(cfg))
+    controller = out.setdefault("controller", {})
+    gains = dict(controller.get("gains") or {})
+    gains.update({k: v for k, v in params.items() if k not in ("p0_pa", "pre_scale")})
+    controller["gains"] = gains
+    if "p0_pa" in params:
+        controller["p0_pa"] = params["p0_pa"]
+    if "pre_scale" in params:
+        base = scenario_from_config(cfg)
+        for joint, pre in zip(out["joints"], base.control.manipulator.pre_contractions):
+            joint["pre_contraction_m"] = float(f"{pre * params['pre_scale']:.6g}")
+    out.setdefault("simulation", {})["rate_hz"] = rate_hz
+    return out
+
+
+def comparison(base: Scenario, settings: Mapping[str, Mapping[str, float]], cost: Cost,
+               workers: Optional[int] = None) -> list[dict[str, Any]]:
+    """Each named parameter set on the nominal scenario in both actuator modes: one row each."""
+    rows = []
+    for mode in ACTUATOR_MODES:
+        sc = base.replace(actuator_mode=mode)
+        for name, params in settings.items():
+            ev = evaluate(sc, Draws.from_scenario(sc), {k: np.array([v]) for k, v in params.items()}, cost, "mean", workers)
+            r = ev.result
+            rows.append({
+                "settings": name, "mode": mode, "cost": float(ev.cost[0]), "ise": r["ise_deg2s"][0].tolist(),
+                "energy": r["energy_abs_pas"][0].tolist(), "p_min": float(np.min(r["min_command_pa"][0])),
+                "p_max": float(np.max(r["max_command_pa"][0])), "f_min": float(np.min(r["min_model_force_n"][0])),
+                "loop": float(np.max(r["max_loop_gain"][0])), "feasible": bool(ev.feasible[0]),
+                "failed": bool(r["failed"][0]),
+            })
+    return rows
+
+
+def report_text(header: Sequence[str], settings: Mapping[str, Mapping[str, float]], rows: Sequence[Mapping[str, Any]],
+                robust: Mapping[str, Evaluation]) -> str:
+    """Markdown report: parameters, the nominal comparison table and the robustness summary."""
+    names = list(settings)
+    order = [p.name for p in GAIN_SPACE] + ["p0_pa", "pre_scale"]
+    keys = [k for k in order if any(k in p for p in settings.values())]
+    lines = ["# pam-arm tune report", "", *header, "", "| parameter | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    lines += [f"| {k} | " + " | ".join(f"{settings[n].get(k, float('nan')):.6g}" for n in names) + " |" for k in keys]
+    lines += ["", "Nominal scenario (draw 0), both actuator modes. ISE per joint [deg²·s], ∫|ΔP|dt per joint [kPa·s],",
+              "commanded pressure range [kPa], least model muscle force [N], peak loop gain T_s(k + γ/φ_c)"
+              f" (limit {CHATTER_LOOP_GAIN:g}).", "",
+              "| settings | mode | ISE | energy | P range | min F | loop gain | constraints |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        status = "run left the model range" if r["failed"] else ("met" if r["feasible"] else "violated")
+        lines.append(
+            f"| {r['settings']} | {r['mode']} | {' / '.join(f'{v:.3g}' for v in r['ise'])} | "
+            f"{' / '.join(f'{v / 1e3:.4g}' for v in r['energy'])} | {r['p_min'] / 1e3:.0f} … {r['p_max'] / 1e3:.0f} | "
+            f"{r['f_min']:.1f} | {r['loop']:.3g} | {status} |")
+    lines += ["", "Over the tuning draws (mode and cost as tuned):", ""]
+    for name, ev in robust.items():
+        parts = ", ".join(f"{k} {v[0]:.3g}" for k, v in ev.violations.items() if v[0] > 0) or "none"
+        lines.append(f"- {name}: cost {ev.cost[0]:.4g}, constraint violations: {parts}")
+    return "\n".join(lines) + "\n"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pam-arm tune``."""
+    parser.add_argument("--config", type=Path, default=None, help="scenario YAML (default: config/paper.yaml)")
+    parser.add_argument("--controller", choices=("afftsmc", "abftsmc"), default=None, help="law to tune (default: the config's)")
+    parser.add_argument("--actuator-mode", choices=ACTUATOR_MODES, default="physical",
+                        help="plant the constraints are checked on (default physical: forces ≥ 0 enforced)")
+    parser.add_argument("--cost", choices=COSTS, default="ise", help="ise (Σ w_j ISE_j) or weighted (+ energy)")
+    parser.add_argument("--joint-weights", type=float, nargs="+", default=None, metavar="W", help="ISE weight per joint (default 1)")
+    parser.add_argument("--energy-weight", type=float, default=1e-5, help="weighted cost: deg²·s per Pa·s of ∫|ΔP|dt (default 1e-5)")
+    parser.add_argument("--aggregate", choices=AGGREGATES, default="mean", help="cost over the draws: mean or worst")
+    parser.add_argument("--tune-p0", action="store_true", help="also search one P0 for every muscle")
+    parser.add_argument("--tune-pre-contraction", action="store_true", help="also search a scale on every joint's ΔL0")
+    parser.add_argument("--draws", type=int, default=4, help="plant draws per candidate (draw 0 = the scenario; default 4)")
+    parser.add_argument("--mass-error", type=float, default=0.1, help="mass factor drawn in 1 ± this (default 0.1)")
+    parser.add_argument("--disturbance-scale", type=float, nargs=2, default=(0.5, 1.5), metavar=("LOW", "HIGH"),
+                        help="disturbance amplitude × U[LOW, HIGH] per joint (default 0.5 1.5); phases uniform")
+    parser.add_argument("--duration", type=float, default=None, help="run length [s] (default: the config's)")
+    parser.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: the config's)")
+    parser.add_argument("--popsize", type=int, default=6, help="population = popsize × searched quantities (default 6)")
+    parser.add_argument("--maxiter", type=int, default=12, help="generations after the first (default 12)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the draws and of the search (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    parser.add_argument("--out", type=Path, default=Path("tuned.yaml"), help="tuned config to write (default tuned.yaml)")
+    parser.add_argument("--report", type=Path, default=None, help="markdown report (default: <out>_report.md)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Tune, write the config and the report; returns 0."""
+    config_path = args.config or default_config_path()
+    cfg = load_config(config_path)
+    base = scenario_from_config(cfg)
+    changes = {k: v for k, v in (("duration_s", args.duration), ("rate_hz", args.rate), ("kind", args.controller)) if v is not None}
+    try:
+        base = base.replace(scheme="sampled", actuator_mode=args.actuator_mode, **changes)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    for name, value, low in (("--draws", args.draws, 1), ("--popsize", args.popsize, 1), ("--maxiter", args.maxiter, 0)):
+        if value < low:
+            raise ConfigError(f"{name} must be ≥ {low}, got {value}")
+    if args.joint_weights is not None and len(args.joint_weights) != base.dof:
+        raise ConfigError(f"--joint-weights needs {base.dof} values, got {len(args.joint_weights)}")
+    cost = Cost(args.cost, None if args.joint_weights is None else tuple(args.joint_weights), args.energy_weight)
+    try:
+        draws = monte_carlo_draws(base, args.draws, args.seed, args.mass_error, tuple(args.disturbance_scale))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    space = GAIN_SPACE + ((p0_parameter(base.actuators.p_max),) if args.tune_p0 else ()) + ((PRE_SCALE,) if args.tune_pre_contraction else ())
+    start = baseline_params(base, space)
+    pop = args.popsize * len(space)
+    print(f"pam-arm tune: {base.control.kind}, {base.actuators.mode} mode, {args.cost} cost ({args.aggregate} over {args.draws} draws), "
+          f"{base.settings.duration_s:g} s at {base.settings.rate_hz:g} Hz; {len(space)} quantities, population {pop}, "
+          f"{args.maxiter} generations, seed {args.seed}", flush=True)
+    result = tune(base, draws, space, cost, aggregate=args.aggregate, popsize=args.popsize, maxiter=args.maxiter,
+                  seed=args.seed, workers=args.workers, start=start, progress=lambda text: print("  " + text, flush=True))
+    tuned = rounded(result.params)
+    settings = {"configured": start, "tuned": tuned}
+    rows = comparison(base, settings, cost, args.workers)
+    robust = {name: evaluate(base, draws, {k: np.array([v]) for k, v in p.items()}, cost, args.aggregate, args.workers)
+              for name, p in settings.items()}
+    header = [
+        f"Config {config_path}; {base.control.kind} tuned in {base.actuators.mode} mode at {base.settings.rate_hz:g} Hz over "
+        f"{base.settings.duration_s:g} s; cost {args.cost} ({args.aggregate} over {args.draws} draws: mass factor 1 ± "
+        f"{args.mass_error:g}, disturbance × U[{args.disturbance_scale[0]:g}, {args.disturbance_scale[1]:g}], draw 0 nominal); "
+        f"seed {args.seed}; {result.evaluations} candidates in {result.generations} generations, {result.elapsed_s:.0f} s "
+        f"({result.message}).",
+        f"Tuned settings {'meet' if robust['tuned'].feasible[0] else 'do NOT meet'} every constraint on every draw.",
+    ]
+    text = report_text(header, settings, rows, robust)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    import yaml
+
+    body = yaml.safe_dump(tuned_config(cfg, tuned, base.settings.rate_hz), sort_keys=False, allow_unicode=True)
+    args.out.write_text(f"# Written by pam-arm tune from {config_path} (seed {args.seed}); see {report_path(args)}\n" + body)
+    report_path(args).write_text(text)
+    print("\n" + text)
+    print(f"tuned config: {args.out}\nreport: {report_path(args)}")
+    return 0
+
+
+def report_path(args: argparse.Namespace) -> Path:
+    """Where the report goes: ``--report`` or <out>_report.md."""
+    return args.report or args.out.with_name(args.out.stem + "_report.md")
