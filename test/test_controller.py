@@ -197,6 +197,12 @@ def test_invalid_gains_fail_with_the_key_and_range(key, value):
         Gains(**{key: value})
 
 
+@pytest.mark.parametrize("key, value", [("k1", "abc"), ("c1", None), ("rho", {"a": 1})])
+def test_non_numeric_gains_name_the_key(key, value):
+    with pytest.raises(ValueError, match=rf"gains\.{key}: expected a number"):
+        Gains(**{key: value})
+
+
 def test_paper_gains_are_section_5():
     g = Gains.paper()
     assert (g.c1, g.c2, g.k1, g.k2, g.k, g.rho, g.phi_c) == (20.0, 1.0, 1.4, 0.6, 6.0, 30.0, 0.01)

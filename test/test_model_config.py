@@ -157,3 +157,12 @@ def test_config_round_trips_through_yaml(paper_cfg, tmp_path):
     man = manipulator_from_config(load_config(path))
     assert all(isinstance(j, AntagonisticJoint) for j in man.joints)
     assert man.joints[0].right == Muscle.paper()
+
+
+def test_misspelled_section_is_rejected_not_ignored(paper_cfg, tmp_path):
+    cfg = copy.deepcopy(paper_cfg)
+    cfg["simulaton"] = cfg.pop("simulation")
+    path = tmp_path / "typo.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match="unknown section.*simulaton"):
+        load_config(path)

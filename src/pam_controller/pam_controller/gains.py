@@ -54,7 +54,10 @@ class Gains:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = np.asarray(getattr(self, f.name), dtype=float)
+            try:
+                value = np.asarray(getattr(self, f.name), dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"gains.{f.name}: expected a number, got {getattr(self, f.name)!r}") from None
             spec = _FIELD[f.name]
             for x in np.ravel(value):
                 try:

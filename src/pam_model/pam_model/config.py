@@ -177,12 +177,28 @@ def manipulator_from_config(cfg: Mapping[str, Any]) -> PamManipulator:
     return PamManipulator(arm, joints)
 
 
+#: Top-level sections of a pam_arm config file (model here; the others are read by
+#: pam_controller.config and pam_sim.scenario).
+CONFIG_SECTIONS = ("muscle", "arm", "joints", "controller", "plant", "trajectory", "simulation")
+
+
+def check_sections(cfg: Mapping[str, Any]) -> None:
+    """ConfigError for a top-level key that is not a known section (a typo would else be ignored)."""
+    unknown = sorted(set(map(str, cfg)) - set(CONFIG_SECTIONS))
+    if unknown:
+        raise ConfigError(f"unknown section(s) {', '.join(unknown)}; allowed: {', '.join(CONFIG_SECTIONS)}")
+
+
 def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a YAML config file into a mapping; ConfigError on unreadable or non-mapping files."""
+    """Read a YAML config file into a mapping; ConfigError on unreadable, non-mapping files or unknown sections."""
     try:
         data = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"cannot read config {path}: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config {path}: top level must be a mapping")
+    try:
+        check_sections(data)
+    except ConfigError as exc:
+        raise ConfigError(f"config {path}: {exc}") from None
     return data
