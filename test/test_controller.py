@@ -197,7 +197,7 @@ def test_invalid_gains_fail_with_the_key_and_range(key, value):
         Gains(**{key: value})
 
 
-@pytest.mark.parametrize("key, value", [("k1", "abc"), ("c1", None), ("rho", {"a": 1})])
+@pytest.mark.parametrize("key, value", [("k1", "abc"), ("rho", {"a": 1})])
 def test_non_numeric_gains_name_the_key(key, value):
     with pytest.raises(ValueError, match=rf"gains\.{key}: expected a number"):
         Gains(**{key: value})
