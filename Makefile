@@ -34,12 +34,9 @@ test: $(STAMP)
 demo: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/pam-arm paper --out out
 
+# Every bench/*.py through one driver (bench/README.md); e.g. make bench BENCH_ARGS="--json bench.json"
 bench: $(STAMP)
-	for f in bench/*.py; do \
-		[ -e "$$f" ] || continue; \
-		echo "== $$f"; \
-		ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python "$$f" || exit 1; \
-	done
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python bench/run_all.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log out .pytest_cache .hypothesis src/*/*.egg-info

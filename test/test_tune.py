@@ -86,7 +86,7 @@ def test_tuner_is_deterministic_for_a_seed(paper):
 
     a, b, c = once(7), once(7), once(8)
     assert a.params == b.params
-    np.testing.assert_array_equal(a.best.score, b.best.score)
+    assert a.score == b.score and a.cost == b.cost
     assert a.evaluations == 3 * 9  # initial population + 2 generations of popsize × dims
     assert a.params != c.params
 

@@ -168,10 +168,13 @@ def evaluate(
 
 @dataclass
 class TuneResult:
-    """Best parameters found (name -> value), their evaluation and the search history."""
+    """Best parameters found (name -> value), their penalised ``score``, ``cost`` and total
+    ``violation`` over the draws, and the size of the search."""
 
     params: dict[str, float]
-    best: Evaluation
+    score: float
+    cost: float
+    violation: float
     generations: int
     evaluations: int
     elapsed_s: float
@@ -185,7 +188,7 @@ def tune(
     cost: Cost,
     *,
     aggregate: str = "mean",
-    popsize: int = 6,
+    popsize: int = 5,
     maxiter: int = 12,
     seed: int = 0,
     workers: Optional[int] = None,
@@ -198,7 +201,7 @@ def tune(
 
     space = tuple(space)
     clock = time.perf_counter()
-    state = {"generation": 0, "evaluations": 0, "best": np.inf}
+    state: dict[str, Any] = {"generation": 0, "evaluations": 0, "best": np.inf, "found": {}}
 
     def decode(z: np.ndarray) -> dict[str, np.ndarray]:
         z = np.asarray(z, dtype=float).reshape(len(space), -1)  # (dims, S)
@@ -208,6 +211,8 @@ def tune(
         ev = evaluate(base, draws, decode(z), cost, aggregate, workers)
         state["evaluations"] += len(ev.score)
         state["best"] = min(state["best"], float(np.min(ev.score)))
+        for column, score in enumerate(ev.score):
+            state["found"][np.asarray(z).reshape(len(space), -1)[:, column].tobytes()] = (score, ev.cost[column], ev.violation[column])
         if progress is not None:
             best = state["best"]
             text = f"cost {best:.4g}" if best < INFEASIBLE else f"infeasible, violation {best - INFEASIBLE:.3g}"
@@ -222,8 +227,9 @@ def tune(
         vectorized=True, updating="deferred", x0=x0, init="latinhypercube", tol=0.0,  # the budget decides
     )
     params = {k: float(v[0]) for k, v in decode(res.x).items()}
-    best = evaluate(base, draws, {k: np.array([v]) for k, v in params.items()}, cost, aggregate, workers)
-    return TuneResult(params, best, state["generation"], state["evaluations"], time.perf_counter() - clock, str(res.message))
+    score, best_cost, violation = state["found"][np.asarray(res.x, dtype=float).tobytes()]
+    return TuneResult(params, float(score), float(best_cost), float(violation), state["generation"], state["evaluations"],
+                      time.perf_counter() - clock, str(res.message))
 
 
 def rounded(params: Mapping[str, float], digits: int = 6) -> dict[str, float]:
@@ -259,27 +265,33 @@ def tuned_config(cfg: Mapping[str, Any], params: Mapping[str, float], rate_hz: f
     return out
 
 
+def stacked(settings: Mapping[str, Mapping[str, float]]) -> dict[str, np.ndarray]:
+    """Named parameter sets (same keys) as candidate arrays, in the order of ``settings``."""
+    keys = next(iter(settings.values())).keys()
+    return {k: np.array([p[k] for p in settings.values()]) for k in keys}
+
+
 def comparison(base: Scenario, settings: Mapping[str, Mapping[str, float]], cost: Cost,
                workers: Optional[int] = None) -> list[dict[str, Any]]:
     """Each named parameter set on the nominal scenario in both actuator modes: one row each."""
     rows = []
     for mode in ACTUATOR_MODES:
         sc = base.replace(actuator_mode=mode)
-        for name, params in settings.items():
-            ev = evaluate(sc, Draws.from_scenario(sc), {k: np.array([v]) for k, v in params.items()}, cost, "mean", workers)
-            r = ev.result
+        ev = evaluate(sc, Draws.from_scenario(sc), stacked(settings), cost, "mean", workers)
+        r = ev.result
+        for i, name in enumerate(settings):
             rows.append({
-                "settings": name, "mode": mode, "cost": float(ev.cost[0]), "ise": r["ise_deg2s"][0].tolist(),
-                "energy": r["energy_abs_pas"][0].tolist(), "p_min": float(np.min(r["min_command_pa"][0])),
-                "p_max": float(np.max(r["max_command_pa"][0])), "f_min": float(np.min(r["min_model_force_n"][0])),
-                "loop": float(np.max(r["max_loop_gain"][0])), "feasible": bool(ev.feasible[0]),
-                "failed": bool(r["failed"][0]),
+                "settings": name, "mode": mode, "cost": float(ev.cost[i]), "ise": r["ise_deg2s"][i].tolist(),
+                "energy": r["energy_abs_pas"][i].tolist(), "p_min": float(np.min(r["min_command_pa"][i])),
+                "p_max": float(np.max(r["max_command_pa"][i])), "f_min": float(np.min(r["min_model_force_n"][i])),
+                "loop": float(np.max(r["max_loop_gain"][i])), "feasible": bool(ev.feasible[i]),
+                "failed": bool(r["failed"][i]),
             })
     return rows
 
 
 def report_text(header: Sequence[str], settings: Mapping[str, Mapping[str, float]], rows: Sequence[Mapping[str, Any]],
-                robust: Mapping[str, Evaluation]) -> str:
+                robust: Evaluation) -> str:
     """Markdown report: parameters, the nominal comparison table and the robustness summary."""
     names = list(settings)
     order = [p.name for p in GAIN_SPACE] + ["p0_pa", "pre_scale"]
@@ -297,9 +309,9 @@ def report_text(header: Sequence[str], settings: Mapping[str, Mapping[str, float
             f"{' / '.join(f'{v / 1e3:.4g}' for v in r['energy'])} | {r['p_min'] / 1e3:.0f} … {r['p_max'] / 1e3:.0f} | "
             f"{r['f_min']:.1f} | {r['loop']:.3g} | {status} |")
     lines += ["", "Over the tuning draws (mode and cost as tuned):", ""]
-    for name, ev in robust.items():
-        parts = ", ".join(f"{k} {v[0]:.3g}" for k, v in ev.violations.items() if v[0] > 0) or "none"
-        lines.append(f"- {name}: cost {ev.cost[0]:.4g}, constraint violations: {parts}")
+    for i, name in enumerate(settings):
+        parts = ", ".join(f"{k} {v[i]:.3g}" for k, v in robust.violations.items() if v[i] > 0) or "none"
+        lines.append(f"- {name}: cost {robust.cost[i]:.4g}, constraint violations (worst draw): {parts}")
     return "\n".join(lines) + "\n"
 
 
@@ -315,13 +327,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--aggregate", choices=AGGREGATES, default="mean", help="cost over the draws: mean or worst")
     parser.add_argument("--tune-p0", action="store_true", help="also search one P0 for every muscle")
     parser.add_argument("--tune-pre-contraction", action="store_true", help="also search a scale on every joint's ΔL0")
-    parser.add_argument("--draws", type=int, default=4, help="plant draws per candidate (draw 0 = the scenario; default 4)")
+    parser.add_argument("--draws", type=int, default=3, help="plant draws per candidate (draw 0 = the scenario; default 3)")
     parser.add_argument("--mass-error", type=float, default=0.1, help="mass factor drawn in 1 ± this (default 0.1)")
     parser.add_argument("--disturbance-scale", type=float, nargs=2, default=(0.5, 1.5), metavar=("LOW", "HIGH"),
                         help="disturbance amplitude × U[LOW, HIGH] per joint (default 0.5 1.5); phases uniform")
     parser.add_argument("--duration", type=float, default=None, help="run length [s] (default: the config's)")
     parser.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: the config's)")
-    parser.add_argument("--popsize", type=int, default=6, help="population = popsize × searched quantities (default 6)")
+    parser.add_argument("--popsize", type=int, default=5, help="population = popsize × searched quantities (default 5)")
     parser.add_argument("--maxiter", type=int, default=12, help="generations after the first (default 12)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws and of the search (default 0)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
@@ -360,15 +372,14 @@ def run(args: argparse.Namespace) -> int:
     tuned = rounded(result.params)
     settings = {"configured": start, "tuned": tuned}
     rows = comparison(base, settings, cost, args.workers)
-    robust = {name: evaluate(base, draws, {k: np.array([v]) for k, v in p.items()}, cost, args.aggregate, args.workers)
-              for name, p in settings.items()}
+    robust = evaluate(base, draws, stacked(settings), cost, args.aggregate, args.workers)
     header = [
         f"Config {config_path}; {base.control.kind} tuned in {base.actuators.mode} mode at {base.settings.rate_hz:g} Hz over "
         f"{base.settings.duration_s:g} s; cost {args.cost} ({args.aggregate} over {args.draws} draws: mass factor 1 ± "
         f"{args.mass_error:g}, disturbance × U[{args.disturbance_scale[0]:g}, {args.disturbance_scale[1]:g}], draw 0 nominal); "
         f"seed {args.seed}; {result.evaluations} candidates in {result.generations} generations, {result.elapsed_s:.0f} s "
         f"({result.message}).",
-        f"Tuned settings {'meet' if robust['tuned'].feasible[0] else 'do NOT meet'} every constraint on every draw.",
+        f"Tuned settings {'meet' if robust.feasible[1] else 'do NOT meet'} every constraint on every draw.",
     ]
     text = report_text(header, settings, rows, robust)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""Run every bench/*.py, collect their ``BENCH name value unit`` lines, print one table.
+
+    python bench/run_all.py [--json FILE] [--compare OLD.json] [--only WORD ...] [--timeout S]
+
+See bench/README.md for the convention. Figures are reported, never judged: the exit status
+is 1 only if a script crashed or timed out.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+BENCH_DIR = Path(__file__).resolve().parent
+LINE = re.compile(r"^BENCH\s+(\S+)\s+(\S+)\s*(.*)$")
+
+
+def parse(output: str) -> tuple[list[dict[str, Any]], list[str]]:
+    """(figures, malformed lines) of a script's stdout."""
+    figures, bad = [], []
+    for line in output.splitlines():
+        m = LINE.match(line.strip())
+        if not m:
+            if line.startswith("BENCH"):
+                bad.append(line)
+            continue
+        try:
+            figures.append({"name": m.group(1), "value": float(m.group(2)), "unit": m.group(3).strip()})
+        except ValueError:
+            bad.append(line)
+    return figures, bad
+
+
+def bench_env() -> dict[str, str]:
+    """The environment of every script: DDS on loopback, a domain of its own."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    for var in ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER"):
+        env.pop(var, None)
+    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    return env
+
+
+def run_script(path: Path, timeout: float) -> dict[str, Any]:
+    """Run one script; its status, wall time, figures and (on trouble) output tail."""
+    start = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, timeout=timeout,
+                              env=bench_env(), cwd=BENCH_DIR.parent)
+    except subprocess.TimeoutExpired as exc:
+        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+        figures, _ = parse(out)
+        return {"status": f"timeout after {timeout:g} s", "wall_s": time.perf_counter() - start, "figures": figures, "tail": out[-2000:]}
+    figures, bad = parse(proc.stdout)
+    result: dict[str, Any] = {"status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
+                              "wall_s": time.perf_counter() - start, "figures": figures}
+    if proc.returncode != 0 or not figures or bad:
+        result["tail"] = "\n".join(bad) + "\n" + (proc.stdout[-1500:] if not figures else "") + proc.stderr[-1500:]
+    return result
+
+
+def load_previous(path: Optional[Path]) -> dict[str, float]:
+    """script/name -> value of a saved run (empty without --compare)."""
+    if path is None:
+        return {}
+    data = json.loads(path.read_text())
+    return {f"{script}/{f['name']}": f["value"] for script, res in data["scripts"].items() for f in res["figures"]}
+
+
+def print_table(results: dict[str, dict[str, Any]], previous: dict[str, float]) -> None:
+    """One row per figure; scripts without figures get their status and output tail."""
+    head = f"{'script':18s} {'figure':40s} {'value':>14s} {'unit':14s}" + (f" {'new/old':>8s}" if previous else "")
+    print("\n" + head + "\n" + "-" * len(head))
+    for script, res in results.items():
+        for f in res["figures"]:
+            old = previous.get(f"{script}/{f['name']}")
+            ratio = f" {f['value'] / old:8.3f}" if old not in (None, 0) and math.isfinite(old) else (" " * 9 if previous else "")
+            print(f"{script:18s} {f['name']:40s} {f['value']:14.6g} {f['unit']:14s}{ratio}")
+        if res["status"] != "ok" or not res["figures"]:
+            note = res["status"] if res["status"] != "ok" else "no BENCH lines (see bench/README.md)"
+            print(f"{script:18s} {'[' + note + ']':40s} {'':>14s} {res['wall_s']:.1f} s")
+        if res.get("tail", "").strip():
+            print("\n".join("    | " + line for line in res["tail"].strip().splitlines()[-15:]))
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, default=None, help="write the figures (and host/date) to FILE")
+    parser.add_argument("--compare", type=Path, default=None, help="a previous --json file: add new/old ratios")
+    parser.add_argument("--only", nargs="+", default=None, metavar="WORD", help="run scripts whose name contains a WORD")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds per script (default 900)")
+    args = parser.parse_args(argv)
+    previous = load_previous(args.compare)
+    scripts = sorted(p for p in BENCH_DIR.glob("*.py") if p.name != Path(__file__).name)
+    if args.only:
+        scripts = [p for p in scripts if any(word in p.stem for word in args.only)]
+    results: dict[str, dict[str, Any]] = {}
+    for path in scripts:
+        print(f"== {path.name}", flush=True)
+        results[path.stem] = res = run_script(path, args.timeout)
+        print(f"   {res['status']}, {len(res['figures'])} figure(s), {res['wall_s']:.1f} s", flush=True)
+    print_table(results, previous)
+    if args.json is not None:
+        record = {
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "host": {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
+                     "node": platform.node()},
+            "scripts": results,
+        }
+        args.json.write_text(json.dumps(record, indent=1))
+        print(f"\nfigures: {args.json}")
+    return 0 if all(r["status"] == "ok" for r in results.values()) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
