@@ -31,8 +31,12 @@ $(STAMP): $(PKG_FILES)
 test: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python -m pytest -q test $(wildcard src/*/test)
 
+# The paper's scenario through the ROS 2 graph (both controllers, recorded, reported vs Table 3).
+# Its own ROS_DOMAIN_ID (1..100 from the shell's pid) unless one is set, so that concurrent runs
+# on one machine stay apart.
 demo: $(STAMP)
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/pam-arm paper --out out
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} \
+		$(BIN)/pam-arm demo --out out
 
 # Every bench/*.py through one driver (bench/README.md); e.g. make bench BENCH_ARGS="--json bench.json"
 bench: $(STAMP)

@@ -66,11 +66,13 @@ def node():
 
 
 def wait_matched(proc, *publishers, timeout=20.0):
+    """Until every publisher sees the recorder, plus 0.5 s for the recorder's side of discovery."""
     deadline = time.monotonic() + timeout
     while any(p.get_subscription_count() == 0 for p in publishers):
         if proc.poll() is not None or time.monotonic() > deadline:
             pytest.fail(f"recorder never subscribed (rc {proc.poll()}): {proc.stderr.read() if proc.poll() is not None else ''}")
         time.sleep(0.05)
+    time.sleep(0.5)
 
 
 def reliable_keep_all():

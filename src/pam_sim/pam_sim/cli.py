@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "echo": ("pam_sim.echo", "print live messages of a topic (like ros2 topic echo)"),
     "up": ("pam_sim.bringup", "start the simulator, controller and trajectory nodes (ROS 2 graph)"),
     "report": ("pam_sim.report", "metrics and figures of recorded runs (rosbag2 bags)"),
+    "demo": ("pam_sim.demo", "the paper's scenario through the ROS 2 graph, recorded, reported vs Table 3"),
     "tune": ("pam_sim.tune", "tune controller gains (and P0, pre-contraction) under constraints"),
     "robustness": ("pam_sim.robustness", "Monte-Carlo robustness of both controllers (ISE spread, violations)"),
 }

@@ -16,6 +16,7 @@ message saying so. See ``docs/recording.md``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import os
 import resource
@@ -47,6 +48,10 @@ on close), the summary section or sqlite3 commit, and metadata.yaml."""
 
 SPACE_CHECK_S = 0.25
 """Interval [s] between measurements of free disk space and of the file size."""
+
+
+FIRST_MESSAGE_LOG = "record: recording"
+"""Start of the line logged with the first message of each topic (``record: recording /joint_states``)."""
 
 
 class RecordError(RuntimeError):
@@ -109,10 +114,8 @@ def describe_offers(topic: str, offers: Sequence[QoSProfile]) -> list[dict[str, 
     suite's contract whose reliability and durability match the contract profile, history and
     depth are taken from the contract, so that a replay can recreate the publisher faithfully.
     """
-    try:
-        contract = contract_qos.describe_qos(contract_qos.qos_for(topic))
-    except KeyError:
-        contract = None
+    key = suite_topic(topic)
+    contract = None if key is None else contract_qos.describe_qos(contract_qos.qos_for(key))
     entries = []
     for profile in offers:
         entry = contract_qos.describe_qos(profile)
@@ -299,9 +302,45 @@ class BagWriter:
 
 
 # --------------------------------------------------------------------------------- recorder
+def suite_topic(name: str, namespace: Optional[str] = None) -> Optional[str]:
+    """The suite topic (a key of ``pam_interfaces.topics.TOPICS``) a fully qualified name stands for.
+
+    ``/clock`` and ``/diagnostics`` match exactly; the relative suite topics match on the last
+    name component (``/arm_a/joint_states`` is ``joint_states``), or, with ``namespace``, only
+    directly under it. None for any other name.
+    """
+    for key in topics.TOPICS:
+        if key.startswith("/"):
+            if name == key:
+                return key
+        elif namespace is not None:
+            if name == "/" + "/".join(p for p in (namespace.strip("/"), key) if p):
+                return key
+        elif name.rsplit("/", 1)[-1] == key:
+            return key
+    return None
+
+
+def compatible(offer: QoSProfile, reader: QoSProfile) -> bool:
+    """Whether a publisher offering ``offer`` can serve a reader asking for ``reader``."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    reliable_ok = reader.reliability != ReliabilityPolicy.RELIABLE or offer.reliability == ReliabilityPolicy.RELIABLE
+    latched_ok = (reader.durability != DurabilityPolicy.TRANSIENT_LOCAL
+                  or offer.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+    return reliable_ok and latched_ok
+
+
 @dataclass
 class Recorder:
-    """Subscribes (raw) to the wanted topics as they appear and writes them to a bag.
+    """Subscribes (raw) to the wanted topics and writes what arrives to a bag.
+
+    Suite topics (``pam_interfaces.topics``, matched on the last name component) are
+    subscribed at once with the contract's type, reliability and durability (KEEP_ALL), so a
+    run started after the recorder is recorded from its first message. Other topics are
+    subscribed when the graph shows a publisher, with a profile adapted to the offers. A
+    topic enters the bag with its first message, with the offered QoS profiles of the
+    publishers on the graph at that moment (the contract profile if the graph has none yet).
 
     Parameters
     ----------
@@ -310,53 +349,83 @@ class Recorder:
     wanted : sequence of str
         Topic names (relative ones resolve in the node's namespace).
     log : callable
-        Where progress lines go (default: stderr).
+        Where progress lines go.
     """
 
     node: Any
     bag: BagWriter
     wanted: Sequence[str]
-    log: Callable[[str], None] = field(default=lambda text: print(text, file=sys.stderr, flush=True))
-    subscriptions: dict[str, Any] = field(default_factory=dict)
-    skipped: set[str] = field(default_factory=set)
+    log: Callable[[str], None]
+    subscriptions: dict[str, tuple[str, Any]] = field(default_factory=dict)
+    warned: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
-        self.resolved = [self.node.resolve_topic_name(name) for name in self.wanted]
+        self.resolved = list(dict.fromkeys(self.node.resolve_topic_name(name) for name in self.wanted))
+        for name in self.resolved:
+            key = suite_topic(name)
+            if key is not None:
+                spec = dataclasses.replace(contract_qos.qos_for(key), history=contract_qos.History.KEEP_ALL)
+                self._subscribe(name, topics.TOPICS[key].type_name, spec.to_rclpy())
+
+    def _subscribe(self, name: str, type_name: str, profile: QoSProfile) -> None:
+        self.subscriptions[name] = (type_name, self.node.create_subscription(
+            message_class(type_name), name, self._writer_for(name, type_name), profile, raw=True))
+        self.log(f"record: subscribed {name} [{type_name}]")
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self.warned:
+            self.warned.add(key)
+            self.log(f"record: {text}")
 
     def poll_graph(self) -> None:
-        """Subscribe to every wanted topic that now has a publisher."""
+        """Subscribe to wanted topics that now have a publisher; warn about unusable publishers."""
         known = topic_types(self.node)
         for name in self.resolved:
-            if name in self.subscriptions or name in self.skipped or name not in known:
+            if name not in known:
                 continue
             offers = offered_profiles(self.node, name)
-            if not offers:
+            if name in self.subscriptions:
+                type_name, sub = self.subscriptions[name]
+                if type_name not in known[name]:
+                    self._warn_once(f"type {name}", f"{name} is published as {known[name]}, not {type_name}: not recorded")
+                elif not all(compatible(o, sub.qos_profile) for o in offers):
+                    self._warn_once(f"qos {name}", f"a publisher of {name} offers a QoS the contract reader cannot "
+                                                   f"match (best effort or volatile): its messages are not recorded")
+                continue
+            if not offers or name in self.warned:
                 continue
             type_name = known[name][0]
             if len(known[name]) > 1:
                 self.log(f"record: {name} has several types {known[name]}; recording {type_name}")
             try:
-                cls = message_class(type_name)
-                record = self.bag.add_topic(name, type_name, describe_offers(name, offers))
+                self._subscribe(name, type_name, adapted_qos(offers))
             except LookupError as exc:
-                self.log(f"record: skipping {name}: {exc}")
-                self.skipped.add(name)
-                continue
-            self.subscriptions[name] = self.node.create_subscription(
-                cls, name, self._writer_for(record), adapted_qos(offers), raw=True
-            )
-            self.log(f"record: subscribed {name} [{type_name}]")
+                self._warn_once(name, f"skipping {name}: {exc}")
 
-    def _writer_for(self, record: TopicRecord) -> Callable[[bytes], None]:
+    def _writer_for(self, name: str, type_name: str) -> Callable[[bytes], None]:
+        record: Optional[TopicRecord] = None
+
         def on_message(data: bytes) -> None:
+            nonlocal record
+            if record is None:
+                offers = offered_profiles(self.node, name)
+                key = suite_topic(name)
+                entries = (describe_offers(name, offers) if offers or key is None
+                           else contract_qos.offered_qos_profiles(key))
+                try:
+                    record = self.bag.add_topic(name, type_name, entries)
+                except LookupError as exc:
+                    self._warn_once(name, f"skipping {name}: {exc}")
+                    return
+                self.log(f"{FIRST_MESSAGE_LOG} {name}")
             self.bag.write(record, time.time_ns(), data)
 
         return on_message
 
     @property
     def missing(self) -> list[str]:
-        """Wanted topics not subscribed (yet)."""
-        return [n for n in self.resolved if n not in self.subscriptions]
+        """Wanted topics of which nothing was recorded."""
+        return [n for n in self.resolved if n not in self.bag.topics]
 
 
 def drain(executor: Any, count: Callable[[], int], idle_spins: int = 20, limit_s: float = 2.0) -> None:
@@ -441,7 +510,7 @@ def record(
         with suppress(Exception):
             rclpy.shutdown(context=context)
     if recorder.missing:
-        log(f"record: never saw a publisher on: {' '.join(recorder.missing)}")
+        log(f"record: nothing received on: {' '.join(recorder.missing)}")
     return bag
 
 

@@ -45,6 +45,7 @@ from pam_interfaces import topics
 from pam_interfaces.layout import MessageError, time_to_seconds, unpack_desired, unpack_joint_state, unpack_pressures
 
 from .metrics import run_metrics
+from .recorder import suite_topic
 
 SUITE_TYPES = {name: spec.type_name for name, spec in topics.TOPICS.items()}
 _GAMMA_KEY = re.compile(r"^gamma[\[_ ]?\s*(?P<joint>[^\]\s]+)?\]?$")
@@ -72,20 +73,6 @@ class BagMessages:
     topics: dict[str, str] = field(default_factory=dict)
 
 
-def _suite_name(bag_topic: str, namespace: Optional[str]) -> Optional[str]:
-    """The suite topic a bag topic stands for, or None."""
-    for name in topics.TOPICS:
-        if name.startswith("/"):
-            if bag_topic == name:
-                return name
-        elif namespace is not None:
-            if bag_topic == "/" + "/".join(p for p in (namespace.strip("/"), name) if p):
-                return name
-        elif bag_topic.rsplit("/", 1)[-1] == name:
-            return name
-    return None
-
-
 def read_bag(path: str | Path, namespace: Optional[str] = None) -> BagMessages:
     """Read the suite's topics of a bag with rosbags' stock Jazzy typestore.
 
@@ -107,7 +94,7 @@ def read_bag(path: str | Path, namespace: Optional[str] = None) -> BagMessages:
     try:
         wanted = []
         for conn in reader.connections:
-            name = _suite_name(conn.topic, namespace)
+            name = suite_topic(conn.topic, namespace)
             if name is None or conn.msgtype != SUITE_TYPES[name]:
                 continue
             if result.topics.setdefault(name, conn.topic) != conn.topic:
@@ -116,7 +103,7 @@ def read_bag(path: str | Path, namespace: Optional[str] = None) -> BagMessages:
                 )
             wanted.append(conn)
         for conn, timestamp, raw in reader.messages(connections=wanted):
-            name = _suite_name(conn.topic, namespace)
+            name = suite_topic(conn.topic, namespace)
             result.messages.setdefault(name, []).append((timestamp, typestore.deserialize_cdr(raw, conn.msgtype)))
     finally:
         reader.close()
@@ -348,12 +335,12 @@ def loop_timing(t: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
     """NaN/Inf -> None, numpy -> Python, recursively (strict JSON)."""
     if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):
@@ -389,8 +376,13 @@ def report_metrics(run: RunSignals) -> dict[str, Any]:
 
 
 def report(bags: Sequence[Path], labels: Sequence[str], scenario: Any, out: Optional[Path],
-           namespace: Optional[str] = None, figures: bool = True) -> tuple[dict[str, dict[str, Any]], dict[str, RunSignals]]:
-    """Metrics (label -> dict) and signals (label -> RunSignals) of each bag; JSON and figures in ``out``."""
+           namespace: Optional[str] = None, figures: bool = True,
+           prefix: str = "") -> tuple[dict[str, dict[str, Any]], dict[str, RunSignals]]:
+    """Metrics (label -> dict) and signals (label -> RunSignals) of each bag.
+
+    With ``out``, writes ``<prefix>metrics.json`` there and (``figures``) the PNGs of
+    :func:`pam_sim.figures.figure_set`, every run of ``bags`` in each figure.
+    """
     records, runs = {}, {}
     for bag_path, label in zip(bags, labels):
         bag = read_bag(bag_path, namespace)
@@ -399,11 +391,11 @@ def report(bags: Sequence[Path], labels: Sequence[str], scenario: Any, out: Opti
                           **report_metrics(runs[label])}
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(_json_safe(records), indent=1, allow_nan=False))
+        (out / f"{prefix}metrics.json").write_text(json.dumps(json_safe(records), indent=1, allow_nan=False))
         if figures:
             from . import figures as figure_module
 
-            figure_module.figure_set(runs, out)
+            figure_module.figure_set(runs, out, prefix=prefix)
     return records, runs
 
 

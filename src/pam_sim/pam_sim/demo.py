@@ -1,0 +1,322 @@
+"""``pam-arm demo``: the paper's scenario through the real ROS 2 graph, recorded and reported.
+
+For each controller (AFFTSMC, then ABFTSMC) the demo starts, as ``pam-arm up`` does
+(:mod:`pam_sim.bringup`: same node command lines, environment, supervision and stop), a
+recorder (``pam-arm record``) and the trajectory, controller and simulator nodes in lockstep,
+and waits for the simulator to finish ``--duration`` seconds of simulation time.
+
+DDS discovery between two processes on loopback usually takes milliseconds but now and then
+waits for the next periodic participant announcement (every 3 s by default); a late match
+would make the controller hold position for lack of a trajectory, or the recorder miss the
+first states. So: the recorder, trajectory and controller nodes start first; once the recorder
+has received the trajectory, the demo waits :data:`SETTLE_S` (longer than that period, so
+every pair of them has met) and starts the simulator, which waits at t = 0 until the first
+command. A run whose bag does not hold every step from t = 0, or in which the simulator
+stepped without a command, is reported and run once more.
+
+Then the bags are reported (:mod:`pam_sim.report`), the figures written, and a Table 3
+comparison printed: the paper's numbers, the ROS runs and, unless ``--no-offline``, the
+offline sampled-data loop (:mod:`pam_sim.simulate`) of the same configuration with the
+pressure limits the node graph applies (the schema's ``p_min_pa``/``p_max_pa`` as the
+configuration sets them), which the lockstep graph should reproduce.
+
+Output in ``--out`` (default ``out/``): ``bags/<controller>/`` (rosbag2, MCAP),
+``demo_<controller>.yaml`` (the configuration each graph ran), ``logs/`` (node output),
+``ros_metrics.json`` (report of each bag), ``demo.json`` (the table's rows and any warnings),
+``ros_*.png``. Old demo bags in ``bags/`` are replaced.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import IO, Any, Optional
+
+import numpy as np
+import yaml
+
+from pam_interfaces import topics
+
+from . import bringup
+from .experiment import CONTROLLERS, print_table
+from .recorder import FIRST_MESSAGE_LOG
+from .scenario import Scenario, default_config_path, load_scenario
+
+READY_TIMEOUT_S = 60.0
+"""Wall time [s] allowed for the recorder to receive the first state and trajectory."""
+
+SETTLE_S = 3.5
+"""Wall time [s] between the recorder's first trajectory message and the simulator's start."""
+
+WATCHDOG_S = 2.0
+"""The simulator's ``watchdog_timeout_s`` [s] in the demo (node default 0.1 s). In lockstep a
+command later than the timeout makes the simulator advance on the wall clock with its safe
+state, which ends the lockstep reproduction; on a loaded machine (two cores shared with other
+work) a Python controller occasionally answers later than 0.1 s, so the demo allows 2 s."""
+
+ATTEMPTS = 2
+"""Runs tried per controller before the demo reports an unclean run and goes on."""
+
+
+class DemoError(RuntimeError):
+    """A stage of the demo failed; the message says which and where the logs are."""
+
+
+class LineWatcher(threading.Thread):
+    """Collects the lines of a stream (a recorder's stderr) and tells when some have appeared."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        super().__init__(daemon=True)
+        self.stream = stream
+        self.lines: list[str] = []
+        self.changed = threading.Condition()
+
+    def run(self) -> None:
+        for line in self.stream:
+            with self.changed:
+                self.lines.append(line.rstrip("\n"))
+                self.changed.notify_all()
+
+    def wait_for(self, wanted: set[str], timeout_s: float, alive: Any) -> bool:
+        """Until every line of ``wanted`` was seen (True), ``timeout_s`` passes or ``alive()`` is false."""
+        deadline = time.monotonic() + timeout_s
+        with self.changed:
+            while not wanted <= set(self.lines):
+                if time.monotonic() > deadline or not alive():
+                    return False
+                self.changed.wait(0.1)
+        return True
+
+
+class ClockProgress:
+    """Prints the simulation time of ``/clock`` while a run goes on (a node spun in a thread)."""
+
+    def __init__(self, label: str, duration_s: float) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        from pam_interfaces.layout import time_to_seconds
+        from pam_interfaces.qos import qos_for
+
+        self.label, self.duration = label, duration_s
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("pam_demo_progress", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.tty = sys.stdout.isatty()
+        self.start = time.monotonic()
+        self.next_print = 0.0
+        self.sim_s = 0.0
+
+        def on_clock(msg: Any) -> None:
+            self.sim_s = time_to_seconds(msg.clock)
+            if self.sim_s >= self.next_print:
+                self.next_print = self.sim_s + (0.1 if self.tty else 1.0)
+                self.show()
+
+        self.node.create_subscription(Clock, topics.CLOCK, on_clock, qos_for(topics.CLOCK).to_rclpy())
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except Exception:  # the context is being shut down
+                return
+
+    def show(self, end: str = "") -> None:
+        """Print the progress line."""
+        wall = time.monotonic() - self.start
+        text = f"  {self.label}: t = {self.sim_s:6.2f} / {self.duration:g} s simulated, {wall:5.1f} s wall"
+        print(("\r" + text) if self.tty else text, end=end if self.tty else "\n", flush=True)
+
+    def close(self) -> None:
+        """Stop spinning and print the last line."""
+        self.show(end="\n")
+        self.context.try_shutdown()
+        self.thread.join(timeout=2.0)
+
+
+def graph_limits(config: dict[str, Any]) -> tuple[float, float]:
+    """(p_min, p_max) [Pa] the node graph applies for this configuration (schema defaults + config)."""
+    from pam_interfaces import params
+    from pam_interfaces.node_support import config_defaults
+
+    values = {**params.defaults(), **config_defaults(config)}
+    return float(values["p_min_pa"]), float(values["p_max_pa"])
+
+
+def write_config(config: dict[str, Any], kind: str, path: Path) -> Path:
+    """The configuration with ``controller.type`` = ``kind``, as YAML at ``path``."""
+    cfg = {**config, "controller": {**(config.get("controller") or {}), "type": kind}}
+    path.write_text(f"# written by pam-arm demo: the configuration the {kind} graph ran\n" + yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def run_graph(kind: str, config_path: Path, bag: Path, duration_s: float, logs: Path) -> None:
+    """One recorded lockstep run of the graph (see the module docstring).
+
+    Raises
+    ------
+    DemoError
+        If a process fails, or the simulator does not come up within :data:`READY_TIMEOUT_S`.
+    """
+    env = bringup.node_environment()
+    nodes = {n.name: n for n in bringup.node_commands(config_path, "lockstep", duration_s)}
+    nodes["sim_node"].argv.extend(["-p", f"watchdog_timeout_s:={WATCHDOG_S}"])
+    record_cmd = [sys.executable, "-m", "pam_sim.cli", "record", "-o", str(bag)]
+    procs: dict[str, subprocess.Popen[Any]] = {}
+    log_files = []
+
+    def start(name: str, argv: list[str]) -> None:
+        log_file = (logs / f"{kind}_{name}.log").open("w")
+        log_files.append(log_file)
+        procs[name] = subprocess.Popen(argv, env=env, stdout=log_file, stderr=subprocess.STDOUT)
+
+    progress: Optional[ClockProgress] = None
+    try:
+        procs["recorder"] = subprocess.Popen(record_cmd, env=env, stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.PIPE, text=True)
+        watcher = LineWatcher(procs["recorder"].stderr)
+        watcher.start()
+        for name in ("trajectory_node", "controller_node"):
+            start(name, nodes[name].argv)
+        ready = f"{FIRST_MESSAGE_LOG} /{topics.DESIRED_TRAJECTORY}"
+        if not watcher.wait_for({ready}, READY_TIMEOUT_S, lambda: all(p.poll() is None for p in procs.values())):
+            raise DemoError(f"{kind}: the recorder did not receive /{topics.DESIRED_TRAJECTORY} within "
+                            f"{READY_TIMEOUT_S:g} s; recorder said: {' | '.join(watcher.lines)}; logs in {logs}/")
+        time.sleep(SETTLE_S)
+        progress = ClockProgress(kind.upper(), duration_s)
+        start("sim_node", nodes["sim_node"].argv)
+        code = bringup.supervise(procs, "sim_node")
+        if code != 0:
+            raise DemoError(f"{kind}: a process failed (exit {code}); recorder said: {' | '.join(watcher.lines[-3:])}; "
+                            f"logs in {logs}/")
+    finally:
+        if progress is not None:
+            progress.close()
+        bringup.stop_all(procs)
+        for f in log_files:
+            f.close()
+    watcher.join(timeout=2.0)
+    if procs["recorder"].returncode != 0:
+        raise DemoError(f"{kind}: the recorder exited with {procs['recorder'].returncode}: {' | '.join(watcher.lines[-3:])}")
+    print(f"  {watcher.lines[-1] if watcher.lines else 'recorded'}", flush=True)
+
+
+def table_record(kind: str, scenario: Scenario, scheme: str, metrics: dict[str, Any]) -> dict[str, Any]:
+    """A row for :func:`pam_sim.experiment.print_table`."""
+    return {"controller": kind, "mass_error": round(scenario.mass_factor - 1.0, 6),
+            "p0_pa": float(np.ravel(scenario.control.p0)[0]), "actuator_mode": scenario.actuators.mode,
+            "scheme": scheme, **metrics}
+
+
+def offline_records(scenario: Scenario, limits: tuple[float, float]) -> list[dict[str, Any]]:
+    """The offline sampled-data runs of both controllers with the graph's pressure limits."""
+    from pam_controller.valves import PressureLimits
+
+    from .metrics import run_metrics
+
+    out = []
+    for kind in CONTROLLERS:
+        res = scenario.replace(kind=kind, scheme="sampled", limits=PressureLimits(*limits)).run()
+        out.append(table_record(kind, scenario, "sampled", run_metrics(res.t, res.error, res.dp, res.p_applied, res.force)))
+    return out
+
+
+def lockstep_warnings(label: str, rec: dict[str, Any], duration_s: float, rate_hz: float) -> list[str]:
+    """What in a recorded run departs from a clean lockstep run of ``duration_s`` at ``rate_hz``."""
+    warnings = []
+    timing = rec["timing_stamps"]
+    expected = round(duration_s * rate_hz) + 1
+    if timing.get("samples") != expected or timing.get("dropped_steps"):
+        warnings.append(f"{label}: {timing.get('samples')} distinct joint_states stamps, expected {expected} "
+                        f"({timing.get('dropped_steps')} missing steps)")
+    commands = rec["topics"].get(topics.PRESSURE_COMMANDS, 0)
+    if commands < expected - 1:
+        warnings.append(f"{label}: {commands} pressure commands for {expected} states: the simulator advanced "
+                        f"{expected - 1 - commands} steps without one (its watchdog fell back to the wall clock)")
+    return warnings
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pam-arm demo``."""
+    parser.add_argument("--config", type=Path, default=None, help="scenario YAML (default: config/paper.yaml)")
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="simulated time per run [s] (default: the config's, 10 s)")
+    parser.add_argument("--no-offline", action="store_true", help="skip the offline reference runs")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; 0 on success, 1 if a stage failed."""
+    from pam_model.config import load_config
+
+    from .report import ReportError, json_safe, print_summary, report
+
+    config_path = (args.config or default_config_path()).resolve()
+    config = load_config(config_path)
+    scenario = load_scenario(config_path)
+    duration = scenario.settings.duration_s if args.duration is None else args.duration
+    if not (0.0 < duration < float("inf")):
+        print(f"pam-arm demo: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 2
+    scenario = scenario.replace(duration_s=duration)
+    out = args.out
+    logs, bags = out / "logs", out / "bags"
+    logs.mkdir(parents=True, exist_ok=True)
+    bags.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    print(f"pam-arm demo: {len(CONTROLLERS)} lockstep runs of {duration:g} s through the ROS 2 graph "
+          f"({config_path.name}) -> {out}/", flush=True)
+    try:
+        for i, kind in enumerate(CONTROLLERS, 1):
+            bag = bags / kind
+            config_file = write_config(config, kind, out / f"demo_{kind}.yaml")
+            for attempt in range(1, ATTEMPTS + 1):
+                if bag.exists():
+                    shutil.rmtree(bag)
+                print(f"[{i}/{len(CONTROLLERS)}] {kind.upper()}: recorder, trajectory and controller nodes, "
+                      f"then the simulator", flush=True)
+                run_graph(kind, config_file, bag, duration, logs)
+                check, _ = report([bag], [kind], scenario, None)
+                problems = lockstep_warnings(kind.upper(), check[kind], duration, scenario.settings.rate_hz)
+                if not problems:
+                    break
+                again = "; running it again" if attempt < ATTEMPTS else "; keeping it"
+                print(f"  unclean run: {'; '.join(problems)}{again}", flush=True)
+        print(f"[report] reading {len(CONTROLLERS)} bags" + ("" if args.no_figures else ", writing figures"), flush=True)
+        labels = [k.upper() for k in CONTROLLERS]
+        records, _ = report([bags / k for k in CONTROLLERS], labels, scenario, out, figures=not args.no_figures,
+                            prefix="ros_")
+    except (DemoError, ReportError) as exc:
+        print(f"pam-arm demo: error: {exc}", file=sys.stderr)
+        return 1
+    print_summary(records)
+    rows = [table_record(k, scenario, "ROS lockstep", records[k.upper()]) for k in CONTROLLERS]
+    if not args.no_offline:
+        print("[offline] the same configuration in the offline sampled-data loop, for reference", flush=True)
+        rows += offline_records(scenario, graph_limits(config))
+    print_table(rows)
+    p_min, p_max = graph_limits(config)
+    print(f"\nThe graph's CommandGuard clamps every command to [{p_min / 1e3:g}, {p_max / 1e3:g}] kPa (the offline rows "
+          "use the same limits; `pam-arm paper` runs the paper's unlimited 'ideal' case). The ROS energies come from "
+          "the clamped commands, the offline ones from the controller's ΔP.")
+    warnings = [w for k in CONTROLLERS for w in lockstep_warnings(k.upper(), records[k.upper()], duration,
+                                                                   scenario.settings.rate_hz)]
+    for w in warnings:
+        print(f"warning: {w}")
+    (out / "demo.json").write_text(json.dumps(json_safe({"rows": rows, "warnings": warnings}), indent=1))
+    print(f"\nbags: {bags}/ (pam-arm report {bags}/afftsmc ...); metrics: {out / 'ros_metrics.json'}, {out / 'demo.json'}"
+          + ("" if args.no_figures else f"; figures: {out}/ros_*.png") + f"  ({time.perf_counter() - start:.0f} s)")
+    return 0
