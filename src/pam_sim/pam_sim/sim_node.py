@@ -23,9 +23,10 @@ Modes (parameter ``mode``)
     real arm would keep moving; it returns to lockstep at the next accepted command.
 ``realtime``
     A steady-clock timer at the control rate; each period the latest guarded command
-    (zero-order hold) is applied. If ticks are late the node catches up (at most
-    ``MAX_CATCH_UP`` periods per tick, beyond that the lost periods are counted and
-    simulation time falls behind). Stamps are the ROS time at start + k·T_s.
+    (zero-order hold) is applied. If a tick is late the node integrates every period
+    that is due (at most ``MAX_CATCH_UP`` per tick; beyond that the lost periods are
+    counted and simulation time falls behind) and publishes the final state once.
+    Stamps are the ROS time at start + k·T_s.
 
 Topics: publishes ``joint_states`` (q [rad], q̇ [rad/s], muscle torque [N·m]),
 ``muscle_pressures`` (applied gauge pressures [Pa]), ``/clock`` (lockstep only),
@@ -194,12 +195,15 @@ class SimNode(Node):
         self._pub_state.publish(pack_joint_state(self._names, q, qd, torque, stamp))
         self._pub_pressure.publish(pack_pressures(applied.pressures))
 
-    def _step(self, command: np.ndarray) -> None:
-        """Hold ``command`` (n, 2) [Pa] for one period, integrate, publish; finish at the end."""
-        t = self.sim_time_s
-        self._x = rk4(lambda tt, xx: self._plant.derivative(tt, xx, command), t, self._x,
-                      self._period, self._substeps)
-        self._k += 1
+    def _step(self, command: np.ndarray, periods: int = 1) -> None:
+        """Hold ``command`` (n, 2) [Pa] for ``periods`` control periods (each integrated
+        like the offline loop), publish the final state; finish at the end of the run."""
+        if self._end_k is not None:
+            periods = min(periods, self._end_k - self._k)
+        for _ in range(periods):
+            self._x = rk4(lambda tt, xx: self._plant.derivative(tt, xx, command), self.sim_time_s, self._x,
+                          self._period, self._substeps)
+            self._k += 1
         self._publish(command)
         if self._end_k is not None and self._k >= self._end_k:
             self._finish()
@@ -230,11 +234,8 @@ class SimNode(Node):
             self._lost_periods += due - MAX_CATCH_UP
             self._pace_origin, self._pace_k0 = now, self._k + MAX_CATCH_UP
             due = MAX_CATCH_UP
-        command = self._guard.output(now)
-        for _ in range(due):
-            if self.finished:
-                return
-            self._step(command)
+        if due > 0 and not self.finished:
+            self._step(self._guard.output(now), due)
 
     # ------------------------------------------------------------------ callbacks
     def _on_command(self, msg: Any) -> None:

@@ -8,7 +8,10 @@ q_d = [sin t, 0.25 sin 2t] —, ``hold`` or ``quintic`` waypoints), built by
 publishes the next segment of samples q_d(k·T_s), q̇_d, q̈_d at the grid times k·T_s,
 T_s = 1/control_rate_hz, up to ``window_s`` ahead of now; each sample is published once,
 and ``desired_trajectory`` is transient-local, so a late controller still receives the
-recent segments. The samples are computed exactly as the offline loop computes
+recent segments. Samples already in the past are never published: after a stall longer
+than the window, or a clock that jumps backwards (a restarted simulator), the stream
+restarts at the current time, and the new segment replaces the controller's buffered
+samples from its first point on. The samples are computed exactly as the offline loop computes
 ``reference(k·T_s)``, so a controller on the same grid uses bit-identical references.
 
 Time origin: with ``use_sim_time`` (lockstep; the simulator owns ``/clock``) t = 0 is
@@ -131,9 +134,11 @@ class TrajectoryNode(Node):
     def _publish_until(self, now_s: float) -> None:
         """Publish the samples from the next unpublished grid index to ``now_s + window_s``."""
         rel = now_s - self._origin
-        if self._k_next is None:
-            self._k_next = max(0, math.ceil(rel / self._period - 1e-9))
-        k_end = min(math.floor((rel + self._window) / self._period), self._k_next + MAX_POINTS - 1)
+        now_k = max(0, math.ceil(rel / self._period - 1e-9))
+        k_end = math.floor((rel + self._window) / self._period)
+        if self._k_next is None or not now_k <= self._k_next <= k_end + 1:
+            self._k_next = now_k  # start, a stall longer than the window, or the clock went back
+        k_end = min(k_end, self._k_next + MAX_POINTS - 1)
         if k_end < self._k_next:
             return
         ks = np.arange(self._k_next, k_end + 1)

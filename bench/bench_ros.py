@@ -1,0 +1,223 @@
+#!/usr/bin/env python3
+"""ROS 2 node-suite figures: lockstep control steps/s against a bare rclpy ping-pong measured in
+the same run, and realtime-mode period jitter.
+
+    python bench/bench_ros.py [--config FILE] [--round-trips N] [--lockstep-s S]
+                              [--jitter-rate HZ] [--jitter-s S]
+
+1. ping-pong: this process publishes a ``JointState`` on ``bench_ping``, an echo process (this
+   script with ``--echo``) answers with a ``Float64MultiArray`` on ``bench_pong`` (the loop's
+   message types and QoS, ``SingleThreadedExecutor`` on both sides); round trips per second.
+2. lockstep: trajectory, controller and simulator nodes (``pam-arm up``'s command lines) on the
+   paper configuration; control steps per second from the simulator's ``/diagnostics``
+   (median of its 1 s windows), the ratio to the ping-pong (target >= 0.8), and, measured in
+   this process without DDS, the compute a step needs (controller step, pressure split, RK4,
+   message packing), which bounds the ratio from above: 1 / (1 + compute · pingpong rate).
+3. realtime: the same graph in realtime mode at ``--jitter-rate`` (default 500 Hz) for
+   ``--jitter-s`` (default 60 s); p50/p99/max of |tick interval − period| of the simulator's
+   steady-clock timer (its own ring buffer, reported on ``/diagnostics``), and lost periods.
+
+Prints ``BENCH name value unit`` lines (bench/README.md); never fails on a timing. DDS stays on
+loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is forced before rclpy is imported and
+every child inherits it and this process's ``ROS_DOMAIN_ID``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+for _var in ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER"):
+    os.environ.pop(_var, None)
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+
+ROOT = Path(__file__).resolve().parent.parent
+PING, PONG = "bench_ping", "bench_pong"
+
+
+def control_qos():
+    from pam_interfaces import topics
+    from pam_interfaces.qos import qos_for
+
+    return qos_for(topics.JOINT_STATES).to_rclpy()
+
+
+def echo() -> int:
+    """The far side of the ping-pong: answer every ping with a pong."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    rclpy.init()
+    node = rclpy.create_node("bench_echo")
+    pub = node.create_publisher(Float64MultiArray, PONG, control_qos())
+    pong = Float64MultiArray(data=[3e5] * 4)
+    node.create_subscription(JointState, PING, lambda m: pub.publish(pong), control_qos())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def ping_pong(round_trips: int) -> float:
+    """Round trips per second between this process and an echo process."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    proc = subprocess.Popen([sys.executable, __file__, "--echo"], env=dict(os.environ))
+    rclpy.init()
+    node = rclpy.create_node("bench_ping")
+    pub = node.create_publisher(JointState, PING, control_qos())
+    ping = JointState(name=["joint1", "joint2"], position=[0.1, 0.2], velocity=[0.0, 0.0])
+    warmup, count, marks = 200, [0], {}
+
+    def on_pong(_msg):
+        count[0] += 1
+        if count[0] in (warmup, warmup + round_trips):
+            marks[count[0]] = time.perf_counter()
+        if count[0] < warmup + round_trips:
+            pub.publish(ping)
+
+    node.create_subscription(Float64MultiArray, PONG, on_pong, control_qos())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 60
+        while (pub.get_subscription_count() == 0 or node.count_publishers(PONG) == 0) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)  # let discovery settle in both directions
+        pub.publish(ping)
+        while count[0] < warmup + round_trips and time.monotonic() < deadline + 120:
+            executor.spin_once(timeout_sec=1.0)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)
+    if len(marks) < 2:
+        return float("nan")
+    return round_trips / (marks[warmup + round_trips] - marks[warmup])
+
+
+def step_compute_s(config: Path, steps: int = 2000) -> float:
+    """Seconds of compute per lockstep step without DDS (the same calls the two nodes make)."""
+    from pam_controller.valves import muscle_pressures
+    from pam_interfaces.layout import pack_joint_state, pack_pressures, unpack_joint_state, unpack_pressures
+    from pam_sim.scenario import load_scenario
+    from pam_sim.simulate import rk4
+
+    scenario = load_scenario(config)
+    plant, controller = scenario.build_plant(), scenario.build_controller()
+    names = [f"joint{i + 1}" for i in range(scenario.dof)]
+    x = plant.initial_state(scenario.q0, scenario.qd0, controller.model.p0)
+    dt = scenario.settings.period
+    start = time.perf_counter()
+    for k in range(steps):
+        q, qd, _ = plant.split(x)
+        state = unpack_joint_state(pack_joint_state(names, q, qd, q, k * dt), names)
+        out = controller.step(state.q, state.qd, scenario.reference(k * dt), dt)
+        cmd = unpack_pressures(pack_pressures(muscle_pressures(out.dp, controller.model.p0).pressures), scenario.dof)
+        x = rk4(lambda t, xx: plant.derivative(t, xx, cmd), k * dt, x, dt, scenario.settings.substeps)
+        applied = plant.applied(x, cmd)
+        plant.manipulator.torque_from_forces(applied.forces)
+        pack_pressures(applied.pressures)
+    return (time.perf_counter() - start) / steps
+
+
+def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s: float) -> list:
+    """Run the three nodes until the simulator finishes; the simulator's diagnostics values."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    from pam_interfaces import topics
+    from pam_interfaces.qos import qos_for
+    from pam_sim.bringup import node_commands, node_environment, stop_all
+
+    rclpy.init()
+    node = rclpy.create_node("bench_listener")
+    reports: list[dict[str, str]] = []
+
+    def on_diag(msg):
+        for status in msg.status:
+            if status.name.endswith(": simulator"):
+                reports.append({kv.key: kv.value for kv in status.values})
+
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, qos_for(topics.DIAGNOSTICS).to_rclpy())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    procs = {}
+    try:
+        for cmd in node_commands(config, mode, duration_s, extra):
+            procs[cmd.name] = subprocess.Popen(cmd.argv, env=node_environment(), stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + timeout_s
+        while procs["sim_node"].poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        stop_all(procs)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return reports
+
+
+def number(report: dict, key: str) -> float:
+    value = report.get(key, "")
+    return float(value) if value not in ("", None) else float("nan")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--config", type=Path, default=ROOT / "config" / "paper.yaml")
+    parser.add_argument("--round-trips", type=int, default=5000)
+    parser.add_argument("--lockstep-s", type=float, default=10.0, help="simulated seconds of the lockstep run")
+    parser.add_argument("--jitter-rate", type=float, default=500.0, help="realtime control rate [Hz]")
+    parser.add_argument("--jitter-s", type=float, default=60.0, help="realtime run length [s]")
+    args = parser.parse_args()
+    if args.echo:
+        return echo()
+
+    rtt = ping_pong(args.round_trips)
+    print(f"BENCH ros.pingpong_round_trips_per_s {rtt:.6g} round trips/s")
+
+    reports = run_graph(args.config, "lockstep", args.lockstep_s, {"sim_node": {"watchdog_timeout_s": 2.0}},
+                        timeout_s=60 + 20 * args.lockstep_s)
+    rates = [number(r, "steps_per_s") for r in reports if r.get("self_paced") == "false"]
+    steady = rates[1:-1] or rates  # the first and last windows are partial
+    lockstep = statistics.median(steady) if steady else float("nan")
+    compute = step_compute_s(args.config)
+    print(f"BENCH ros.lockstep_steps_per_s {lockstep:.6g} steps/s")
+    print(f"BENCH ros.lockstep_over_pingpong {lockstep / rtt:.4g} ratio (target >= 0.8)")
+    print(f"BENCH ros.lockstep_compute_us_per_step {compute * 1e6:.6g} us/step (no DDS)")
+    print(f"BENCH ros.lockstep_over_pingpong_ceiling {1.0 / (1.0 + compute * rtt):.4g} ratio (compute-bound limit)")
+
+    reports = run_graph(args.config, "realtime", args.jitter_s,
+                        {name: {"control_rate_hz": args.jitter_rate} for name in
+                         ("sim_node", "controller_node", "trajectory_node")},
+                        timeout_s=60 + 2 * args.jitter_s)
+    last = reports[-1] if reports else {}
+    print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_p50_us {number(last, 'jitter_p50_us'):.6g} us")
+    print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_p99_us {number(last, 'jitter_p99_us'):.6g} us")
+    print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_max_us {number(last, 'jitter_max_us'):.6g} us")
+    print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_ticks {number(last, 'ticks'):.6g} ticks")
+    print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_lost_periods {number(last, 'lost_periods'):.6g} periods")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,430 @@
+"""The node suite over real DDS: every node is a subprocess on loopback in this session's
+ROS_DOMAIN_ID (set by conftest, inherited through os.environ); a probe node in the test
+process records topics, publishes malformed messages and calls services. Every process is
+stopped in a finally (fixture teardown); every wait is bounded."""
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from pam_controller.valves import PressureLimits  # noqa: E402
+from pam_interfaces import params, topics  # noqa: E402
+from pam_interfaces.layout import pack_desired, pack_pressures, unpack_desired, unpack_pressures  # noqa: E402
+from pam_interfaces.node_support import config_defaults  # noqa: E402
+from pam_interfaces.qos import qos_for  # noqa: E402
+from pam_interfaces.trajectory_buffer import TrajectoryBuffer  # noqa: E402
+from pam_sim.bringup import node_command, node_environment, stop_all  # noqa: E402
+from pam_sim.metrics import ise_deg2s  # noqa: E402
+from pam_sim.scenario import load_scenario  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+PAPER = CONFIG / "paper.yaml"
+THREE_LINK = CONFIG / "three_link.yaml"
+LOCKSTEP_DURATION_S = 10.0
+"""The paper scenario's full 10 s at 1 kHz (10 001 lockstep steps)."""
+START_TIMEOUT_S = 60.0
+
+
+def node_parameters(config):
+    """The parameter values the nodes start with for ``config`` (schema defaults + config)."""
+    return {**params.defaults(), **config_defaults(yaml.safe_load(Path(config).read_text()))}
+
+
+class Probe:
+    """A node in the test process, on its own rclpy context."""
+
+    def __init__(self):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("test_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def record(self, msg_type, topic, qos=None):
+        """List that fills with (steady receive time, message)."""
+        out = []
+        qos = qos or QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+        self.node.create_subscription(msg_type, topic, lambda m: out.append((time.monotonic(), m)), qos)
+        return out
+
+    def publisher(self, msg_type, topic):
+        return self.node.create_publisher(msg_type, topic, qos_for(topic).to_rclpy())
+
+    def spin_until(self, predicate, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return bool(predicate())
+
+    def spin_for(self, seconds):
+        self.spin_until(lambda: False, seconds)
+
+    def call(self, name, timeout=10.0):
+        client = self.node.create_client(Trigger, name)
+        assert self.spin_until(client.service_is_ready, timeout), f"service {name} not available"
+        future = client.call_async(Trigger.Request())
+        assert self.spin_until(future.done, timeout), f"service {name} did not answer"
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Graph:
+    """Node subprocesses with their output in files."""
+
+    def __init__(self, tmp_path):
+        self.tmp = tmp_path
+        self.procs = {}
+
+    def start(self, name, **parameters):
+        cmd = node_command(name, parameters)
+        out = open(self.tmp / f"{name}.log", "w")
+        self.procs[name] = subprocess.Popen(cmd.argv, env=node_environment(dict(os.environ)),
+                                            stdout=out, stderr=subprocess.STDOUT)
+        out.close()
+        return self.procs[name]
+
+    def alive(self, name):
+        return self.procs[name].poll() is None
+
+    def output(self, name):
+        return (self.tmp / f"{name}.log").read_text()
+
+    def stop(self):
+        stop_all(self.procs)
+
+
+@pytest.fixture
+def probe():
+    p = Probe()
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+@pytest.fixture
+def graph(tmp_path):
+    g = Graph(tmp_path)
+    try:
+        yield g
+    finally:
+        g.stop()
+
+
+def stamped(states):
+    """Unique (t [s], q) of recorded joint_states, by stamp."""
+    by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: np.array(m.position) for _, m in states}
+    stamps = sorted(by_stamp)
+    return np.array(stamps) * 1e-9, np.array([by_stamp[s] for s in stamps])
+
+
+def start_lockstep_graph(graph, config, duration_s=0.0, **sim):
+    graph.start("trajectory_node", config_file=str(config), use_sim_time=True)
+    graph.start("controller_node", config_file=str(config))
+    graph.start("sim_node", config_file=str(config), mode="lockstep", duration_s=float(duration_s), **sim)
+
+
+def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s):
+    """Run the lockstep graph; its ISE must be the offline sampled-data loop's within 1 %."""
+    states = probe.record(JointState, topics.JOINT_STATES)
+    start_lockstep_graph(graph, config, duration_s, watchdog_timeout_s=2.0)
+    assert probe.spin_until(lambda: not graph.alive("sim_node"), timeout_s), "lockstep run did not finish"
+    assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
+    probe.spin_for(0.3)
+    p = node_parameters(config)
+    scenario = load_scenario(config).replace(limits=PressureLimits(p["p_min_pa"], p["p_max_pa"]),
+                                             duration_s=duration_s)
+    offline = scenario.run()
+    t, q = stamped(states)
+    assert len(t) >= 0.95 * len(offline.t), f"recorded {len(t)} of {len(offline.t)} states"
+    assert t[0] == 0.0 and t[-1] == pytest.approx(duration_s)
+    error = q - np.array([scenario.reference(ti).q for ti in t])
+    np.testing.assert_allclose(ise_deg2s(t, error), ise_deg2s(offline.t, offline.error), rtol=0.01)
+    assert "watchdog trips 0" in graph.output("sim_node")
+    return t, error
+
+
+# ---------------------------------------------------------------------------- tests
+@pytest.mark.slow
+def test_lockstep_paper_scenario_reproduces_the_offline_ise(graph, probe):
+    assert_lockstep_matches_offline(graph, probe, PAPER, LOCKSTEP_DURATION_S, timeout_s=240.0)
+
+
+@pytest.mark.slow
+def test_three_link_configuration_runs_through_the_graph(graph, probe):
+    commands = probe.record(Float64MultiArray, topics.PRESSURE_COMMANDS)
+    t, error = assert_lockstep_matches_offline(graph, probe, THREE_LINK, 2.0, timeout_s=120.0)
+    assert error.shape[1] == 3
+    p = node_parameters(THREE_LINK)
+    sent = np.array([unpack_pressures(m, 3) for _, m in commands])
+    assert len(sent) >= len(t) - 1
+    assert sent.shape[1:] == (3, 2)
+    assert sent.min() >= p["p_min_pa"] and sent.max() <= p["p_max_pa"]
+
+
+@pytest.mark.slow
+def test_realtime_mode_tracks_with_bounded_error(graph, probe):
+    # 500 Hz leaves a Python graph on two shared cores some headroom; the realtime loop adds
+    # up to a period of delay, so the boundary layer phi_c is widened (0.05 -> 0.5 rad/s) to
+    # keep the sampled loop gain T_s (k + gamma/phi_c) out of the chattering range
+    duration, rate = 5.0, 500.0
+    config = str(THREE_LINK)
+    names = node_parameters(config)["joint_names"]
+    states = probe.record(JointState, topics.JOINT_STATES)
+    plan = probe.record(JointTrajectory, topics.DESIRED_TRAJECTORY, qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
+    graph.start("trajectory_node", config_file=config, control_rate_hz=rate)
+    graph.start("controller_node", config_file=config, control_rate_hz=rate, phi_c=0.5)
+    graph.start("sim_node", config_file=config, mode="realtime", duration_s=duration, control_rate_hz=rate,
+                watchdog_timeout_s=0.5)
+    assert probe.spin_until(lambda: not graph.alive("sim_node"), 60.0)
+    assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
+    assert graph.alive("controller_node") and graph.alive("trajectory_node")
+    t, q = stamped(states)
+    assert t.size > 0.1 * duration * rate  # fewer than one per period if ticks were late
+    assert np.all(np.isfinite(q))
+    # the error against the streamed plan the controller used (it starts with the trajectory node)
+    desired = TrajectoryBuffer(len(names), keep_s=math.inf)
+    for _, m in plan:
+        desired.add(unpack_desired(m, names), 0.0)
+    last = t > t[-1] - 2.0
+    q_d = np.array([desired.sample(ti)[0].q for ti in t[last]])
+    error = np.abs(q[last] - q_d).max(axis=0)
+    assert np.all(error < 0.08), f"realtime tracking error {error} rad over the last 2 s"
+
+
+@pytest.mark.slow
+def test_estop_latches_and_a_dead_controller_leads_to_the_safe_state(graph, probe):
+    watchdog = 0.2
+    p0 = node_parameters(PAPER)["p0_pa"]
+    pressures = probe.record(Float64MultiArray, topics.MUSCLE_PRESSURES)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS)
+    start_lockstep_graph(graph, PAPER, watchdog_timeout_s=watchdog, safe_state="hold")
+    assert probe.spin_until(lambda: len(pressures) > 300, START_TIMEOUT_S), graph.output("sim_node")
+
+    def values(since):
+        return [np.array(m.data) for t, m in pressures if t >= since]
+
+    # e-stop: vents and stays vented while the controller keeps commanding
+    assert probe.call("/sim_node/estop").success
+    t_estop = time.monotonic()
+    probe.spin_for(1.5)
+    vented = values(t_estop + 0.05)
+    assert len(vented) > 50, "the simulator stopped advancing during the e-stop"
+    assert all(np.all(v == 0.0) for v in vented)
+    assert graph.alive("controller_node")
+    assert any(s.message.startswith("estop") for _, a in diagnostics for s in a.status
+               if s.name.endswith("command guard")), "e-stop not reported on /diagnostics"
+    # reset: the controller's commands are applied again
+    assert probe.call("/sim_node/reset").success
+    t_reset = time.monotonic()
+    assert probe.spin_until(lambda: any(np.any(v != 0.0) and np.any(v != p0) for v in values(t_reset)), 5.0)
+    # kill the controller: the safe state (hold = P0 on every muscle) within the watchdog timeout
+    graph.procs["controller_node"].send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    assert probe.spin_until(lambda: any(np.all(v == p0) for v in values(t_kill)), 5.0)
+    t_safe = next(t for t, m in pressures if t >= t_kill and np.all(np.array(m.data) == p0))
+    assert t_safe - t_kill <= watchdog + 0.1, f"safe state after {t_safe - t_kill:.3f} s"
+    probe.spin_for(0.5)
+    after = values(t_safe)
+    assert len(after) > 50 and all(np.all(v == p0) for v in after), "the safe state did not hold"
+    assert graph.alive("sim_node")
+
+
+def bad_pressure_messages(n):
+    good = pack_pressures(np.full((n, 2), 3e5))
+    layout = good.layout
+    wrong_labels = MultiArrayLayout(dim=[MultiArrayDimension(label="row", size=n, stride=2 * n),
+                                         MultiArrayDimension(label="col", size=2, stride=2)])
+    three = pack_pressures(np.full((n + 1, 2), 3e5))
+    return [
+        Float64MultiArray(layout=layout, data=[math.nan] * (2 * n)),
+        Float64MultiArray(layout=layout, data=[math.inf] * (2 * n)),
+        Float64MultiArray(layout=layout, data=[-math.inf] + [3e5] * (2 * n - 1)),
+        Float64MultiArray(layout=layout, data=[3e5] * (2 * n - 1)),
+        three,
+        Float64MultiArray(data=[3e5] * (2 * n)),
+        Float64MultiArray(layout=wrong_labels, data=[3e5] * (2 * n)),
+        Float64MultiArray(),
+        pack_pressures(np.full((n, 2), 1e9)),  # valid layout, beyond P_max: clamped
+        pack_pressures(np.full((n, 2), -1e6)),  # below P_min: clamped
+    ]
+
+
+def bad_state_messages(names):
+    n = len(names)
+    ok = dict(name=list(names), position=[0.1] * n, velocity=[0.0] * n)
+    return [
+        JointState(**{**ok, "position": [math.nan] * n}),
+        JointState(**{**ok, "velocity": [math.inf] * n}),
+        JointState(**{**ok, "name": [f"x{i}" for i in range(n)]}),
+        JointState(**{**ok, "name": [names[0]] * n}),
+        JointState(**{**ok, "position": [0.1] * (n + 1)}),
+        JointState(**{**ok, "velocity": []}),
+        JointState(),
+        JointState(**ok),  # well-formed but stamped 0: stale
+    ]
+
+
+def bad_trajectory_messages(names):
+    n = len(names)
+    good = pack_desired(names, [0.0, 0.1], np.zeros((2, n)), np.zeros((2, n)), np.zeros((2, n)), 1.0)
+    nan = pack_desired(names, [0.0], np.zeros(n), np.zeros(n), np.zeros(n), 1.0)
+    nan.points[0].positions = [math.nan] * n
+    backwards = pack_desired(names, [0.0, 0.1], np.zeros((2, n)), np.zeros((2, n)), np.zeros((2, n)), 1.0)
+    backwards.points[1].time_from_start = backwards.points[0].time_from_start
+    short = pack_desired(names, [0.0], np.zeros(n), np.zeros(n), np.zeros(n), 1.0)
+    short.points[0].accelerations = [0.0] * (n - 1)
+    return [
+        nan,
+        backwards,
+        short,
+        JointTrajectory(header=good.header, joint_names=["elbow", "wrist"][:n] + ["x"] * max(0, n - 2),
+                        points=good.points),
+        JointTrajectory(header=good.header, joint_names=list(names), points=[]),
+        JointTrajectory(header=good.header, joint_names=list(names), points=[JointTrajectoryPoint()]),
+        JointTrajectory(),
+    ]
+
+
+@pytest.mark.slow
+def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limits(graph, probe):
+    p = node_parameters(PAPER)
+    names = p["joint_names"]
+    n = len(names)
+    measured = probe.record(Float64MultiArray, topics.MUSCLE_PRESSURES)
+    commanded = probe.record(Float64MultiArray, topics.PRESSURE_COMMANDS)
+    states = probe.record(JointState, topics.JOINT_STATES)
+    start_lockstep_graph(graph, PAPER, watchdog_timeout_s=0.5)
+    graph.start("valve_driver", config_file=str(PAPER), control_rate_hz=200.0)
+    assert probe.spin_until(lambda: len(states) > 200 and len(measured) > 400, START_TIMEOUT_S)
+    barrage = [
+        (probe.publisher(Float64MultiArray, topics.PRESSURE_COMMANDS), bad_pressure_messages(n)),
+        (probe.publisher(JointState, topics.JOINT_STATES), bad_state_messages(names)),
+        (probe.publisher(JointTrajectory, topics.DESIRED_TRAJECTORY), bad_trajectory_messages(names)),
+        (probe.publisher(Clock, topics.CLOCK), [Clock(), Clock(clock=Time(sec=10**6))]),
+    ]
+    ours = [np.array(m.data) for m in barrage[0][1]]
+    for _ in range(15):  # 15 rounds x 27 messages, ~2 s, loopback only
+        for pub, messages in barrage:
+            for msg in messages:
+                pub.publish(msg)
+        probe.spin_for(0.1)
+    t_end = time.monotonic()
+    probe.spin_for(2.0)
+    for name in ("sim_node", "controller_node", "trajectory_node", "valve_driver"):
+        assert graph.alive(name), f"{name} died:\n{graph.output(name)}"
+    assert any(t > t_end + 0.5 for t, _ in states), "the lockstep loop stopped"
+    lo, hi = p["p_min_pa"], p["p_max_pa"]
+    for _, m in measured:
+        v = np.array(m.data)
+        assert v.shape == (2 * n,) and np.all(np.isfinite(v))
+        assert np.all(v == 0.0) or (v.min() >= lo and v.max() <= hi), v
+    from_controller = [v for v in (np.array(m.data) for _, m in commanded)
+                       if not any(np.array_equal(v, o, equal_nan=True) for o in ours)]
+    assert len(from_controller) > 100
+    assert all(v.min() >= lo and v.max() <= hi for v in from_controller)
+    assert "rejected" in graph.output("sim_node") or "pressure command" in graph.output("sim_node")
+    assert "joint_states ignored" in graph.output("controller_node")
+    assert "desired_trajectory ignored" in graph.output("controller_node")
+
+
+INVALID_STARTS = [
+    ("sim_node", {"p_min_pa": 5e5, "p_max_pa": 4e5}, "p_min_pa"),
+    ("sim_node", {"safe_state": "explode"}, "safe_state"),
+    ("sim_node", {"watchdog_timeout_s": 0.0005}, "watchdog_timeout_s"),
+    ("sim_node", {"joint_names": ["a", "b", "c"]}, "joint_names"),
+    ("sim_node", {"config_file": "/nonexistent/arm.yaml"}, "config_file"),
+    ("sim_node", {"p_max_pa": 2e6}, "p_max_pa"),
+    ("controller_node", {"k2": 1.5}, "k2"),
+    ("controller_node", {"control_rate_hz": 500}, "control_rate_hz"),
+    ("trajectory_node", {"amplitude_rad": [1.0, 2.0, 3.0]}, "amplitude_rad"),
+    ("valve_driver", {"backend": "can_bus"}, "backend"),
+]
+
+
+@pytest.mark.slow
+def test_invalid_parameters_stop_a_node_before_anything_moves(tmp_path, probe):
+    seen = [probe.record(t, name) for t, name in ((JointState, topics.JOINT_STATES),
+                                                  (Float64MultiArray, topics.MUSCLE_PRESSURES),
+                                                  (Float64MultiArray, topics.PRESSURE_COMMANDS))]
+    procs = []
+    try:
+        for i, (name, parameters, _) in enumerate(INVALID_STARTS):
+            parameters = {"config_file": str(PAPER), **parameters}
+            out = open(tmp_path / f"{i}.log", "w")
+            procs.append(subprocess.Popen(node_command(name, parameters).argv, env=node_environment(dict(os.environ)),
+                                          stdout=out, stderr=subprocess.STDOUT))
+            out.close()
+        assert probe.spin_until(lambda: all(p.poll() is not None for p in procs), 120.0)
+    finally:
+        stop_all(dict(enumerate(procs)))
+    for i, (name, parameters, key) in enumerate(INVALID_STARTS):
+        text = (tmp_path / f"{i}.log").read_text()
+        assert procs[i].returncode == 2, f"{name} {parameters}: exit {procs[i].returncode}\n{text}"
+        assert "invalid parameter" in text and key in text, text
+    probe.spin_for(0.2)
+    assert not any(seen), "a node that failed its start-up published"
+
+
+@pytest.mark.slow
+def test_valve_driver_applies_guarded_commands_through_its_backend(graph, probe):
+    lag, watchdog = 0.02, 0.2
+    p = node_parameters(PAPER)
+    measured = probe.record(Float64MultiArray, topics.MUSCLE_PRESSURES)
+    proc = graph.start("valve_driver", config_file=str(PAPER), mock_lag_s=lag, watchdog_timeout_s=watchdog,
+                       safe_state="vent", control_rate_hz=200.0)
+    pub = probe.publisher(Float64MultiArray, topics.PRESSURE_COMMANDS)
+    target = np.array([[4e5, 2e5], [3.5e5, 1e9]])
+    expected = np.clip(target, p["p_min_pa"], p["p_max_pa"])
+
+    def command_for(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pub.publish(pack_pressures(target))
+            probe.spin_for(0.02)
+
+    def latest():
+        return unpack_pressures(measured[-1][1], 2) if measured else None
+
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and measured, START_TIMEOUT_S)
+    command_for(0.5)
+    np.testing.assert_allclose(latest(), expected, rtol=1e-3)  # 0.5 s = 25 lags
+    t_stop = time.monotonic()
+    assert probe.spin_until(lambda: np.all(latest() < 1e3), watchdog + 20 * lag + 0.2)  # vented
+    assert time.monotonic() - t_stop > watchdog - 0.05  # ... not before the watchdog expired
+    assert probe.call("/valve_driver/estop").success
+    command_for(0.5)
+    assert np.all(latest() < 1e3), "commands applied during the e-stop"
+    assert probe.call("/valve_driver/reset").success
+    command_for(0.5)
+    np.testing.assert_allclose(latest(), expected, rtol=1e-3)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=10) == 0
