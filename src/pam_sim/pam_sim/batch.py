@@ -25,6 +25,7 @@ batch, and its metrics set to NaN (ISE to +inf). Units: SI, pressures Pa gauge, 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import time
@@ -259,15 +260,11 @@ class BatchResult:
 
     def save(self, path: str | Path) -> None:
         """Write to a .npz file (metrics, rows and JSON-able meta)."""
-        import json
-
         np.savez(path, index=self.index, meta=json.dumps(self.meta), **{f"m_{k}": v for k, v in self.metrics.items()})
 
     @classmethod
     def load(cls, path: str | Path) -> "BatchResult":
         """Read a file written by :meth:`save`."""
-        import json
-
         with np.load(path) as data:
             metrics = {k[2:]: data[k] for k in data.files if k.startswith("m_")}
             return cls(data["index"], metrics, json.loads(str(data["meta"])))

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
+import yaml
 
 from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
 from pam_model.config import ConfigError, load_config
@@ -248,10 +249,11 @@ def baseline_params(base: Scenario, space: Sequence[Parameter]) -> dict[str, flo
     return out
 
 
-def tuned_config(cfg: Mapping[str, Any], params: Mapping[str, float], rate_hz: float) -> dict[str, Any]:
-    """A copy of config mapping ``cfg`` with the tuned values written in."""
+def tuned_config(cfg: Mapping[str, Any], params: Mapping[str, float], kind: str, rate_hz: float) -> dict[str, Any]:
+    """A copy of config mapping ``cfg`` with the tuned values, the law ``kind`` and the rate written in."""
     out = copy.deepcopy(dict(cfg))
     controller = out.setdefault("controller", {})
+    controller["type"] = kind
     gains = dict(controller.get("gains") or {})
     gains.update({k: v for k, v in params.items() if k not in ("p0_pa", "pre_scale")})
     controller["gains"] = gains
@@ -381,11 +383,14 @@ def run(args: argparse.Namespace) -> int:
         f"({result.message}).",
         f"Tuned settings {'meet' if robust.feasible[1] else 'do NOT meet'} every constraint on every draw.",
     ]
+    if not robust.feasible[1]:
+        searched = {p.name for p in space}
+        hints = [flag for flag, name in (("--tune-p0", "p0_pa"), ("--tune-pre-contraction", "pre_scale")) if name not in searched]
+        hints += ["a larger --popsize/--maxiter"] + (["--actuator-mode ideal (no slack constraint)"] if base.actuators.mode == "physical" else [])
+        header.append("No feasible set was found; what may help: " + ", ".join(hints) + ".")
     text = report_text(header, settings, rows, robust)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    import yaml
-
-    body = yaml.safe_dump(tuned_config(cfg, tuned, base.settings.rate_hz), sort_keys=False, allow_unicode=True)
+    body = yaml.safe_dump(tuned_config(cfg, tuned, base.control.kind, base.settings.rate_hz), sort_keys=False, allow_unicode=True)
     args.out.write_text(f"# Written by pam-arm tune from {config_path} (seed {args.seed}); see {report_path(args)}\n" + body)
     report_path(args).write_text(text)
     print("\n" + text)
