@@ -101,11 +101,13 @@ def write_plots(results: Mapping[str, BatchResult], out: Path) -> list[Path]:
     data = np.concatenate(finite) if finite else np.array([])
     data = data[data > 0]
     if data.size:
-        bins = np.geomspace(data.min(), data.max() * 1.0001, 40) if data.max() > data.min() else 10
+        wide = data.max() > 10.0 * data.min()  # log bins only when the spread spans a decade
+        bins = np.geomspace(data.min(), data.max() * 1.0001, 40) if wide else np.linspace(data.min(), data.max() * 1.0001 + 1e-12, 40)
         for (name, r), values in zip(results.items(), finite):
             failed = int(np.sum(~np.isfinite(r.total_ise())))
             ax.hist(values, bins=bins, alpha=0.55, label=f"{name} ({failed} failed)" if failed else name)
-        ax.set_xscale("log")
+        if wide:
+            ax.set_xscale("log")
     ax.set_xlabel("ISE summed over joints [deg²·s]")
     ax.set_ylabel("runs")
     ax.set_title("Monte-Carlo ISE distribution")
