@@ -6,6 +6,7 @@ import yaml
 from pam_controller.gains import Gains
 from pam_controller.nominal import NominalModel
 from pam_interfaces import params as ros_params
+from pam_interfaces.node_support import config_defaults
 from pam_model.config import load_config
 from pam_sim import tune
 from pam_sim.batch import Draws, monte_carlo_draws
@@ -38,6 +39,10 @@ def test_candidate_table_is_candidate_major(paper):
     np.testing.assert_array_equal(table.mass_factor, np.tile(draws.mass_factor, 2))
     np.testing.assert_allclose(table.pre_contraction[3:], 0.5 * draws.pre_contraction)
     np.testing.assert_array_equal(table.gains["k"], np.full((6, 2), float(paper.control.gains.k)))
+    with pytest.raises(ValueError, match="unknown"):
+        tune.candidate_draws(draws, {"c3": np.array([1.0])})
+    with pytest.raises(ValueError, match="same number"):
+        tune.candidate_draws(draws, {"c1": np.array([1.0]), "k": np.array([1.0, 2.0])})
 
 
 def hold_scenario(paper):
@@ -103,6 +108,8 @@ def test_tune_writes_a_config_the_controller_loads(tmp_path, config_dir, capsys)
     for name in searched | {"gamma0"}:
         ros_params.validate_parameter(name, float(getattr(gains, name)))
     ros_params.validate_parameter("p0_pa", cfg["controller"]["p0_pa"])
+    node_defaults = config_defaults(cfg)  # what the controller node's config_file parameter takes from it
+    assert {name: node_defaults[name] for name in searched} == {name: cfg["controller"]["gains"][name] for name in searched}
     scenario = load_scenario(out)
     assert scenario.control.p0[0, 0] == cfg["controller"]["p0_pa"]
     assert {k: v for k, v in yaml.safe_load(out.read_text()).items() if k != "controller"} == {

@@ -134,6 +134,9 @@ class Evaluation:
 def candidate_draws(draws: Draws, params: Mapping[str, np.ndarray]) -> Draws:
     """Draws for S candidates × D draws (candidate-major): ``params`` maps gain names, 'p0_pa'
     and 'pre_scale' to (S,) values replacing the draws' own."""
+    unknown = set(params) - set(draws.gains) - {"p0_pa", "pre_scale"}
+    if unknown:
+        raise ValueError(f"unknown tuning parameter(s) {sorted(unknown)}")
     sizes = {np.size(v) for v in params.values()}
     if len(sizes) != 1:
         raise ValueError(f"every parameter needs the same number of candidates, got sizes {sorted(sizes)}")
