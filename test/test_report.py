@@ -1,6 +1,6 @@
 """``pam-arm report`` on bags written directly with rosbags (no DDS): known signals, known metrics."""
 import json
-import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,6 +11,7 @@ from pam_sim import cli
 from pam_sim.report import (
     ReportError,
     delta_p,
+    joint_state_stream,
     loop_timing,
     on_state_axis,
     pair_with_states,
@@ -30,6 +31,7 @@ W = np.array([3.0, 5.0])          # error frequency [rad/s]
 B = np.array([4e4, 1e4])          # ΔP amplitude [Pa]
 NU = 2 * np.pi                    # ΔP frequency [rad/s]: two whole periods in DURATION
 P0 = 350e3
+GAMMA_EVERY = 300                 # steps between two diagnostics reports of γ
 
 
 def _time(seconds):
@@ -77,6 +79,7 @@ def write_bag(path, *, streamed=True, storage=StoragePlugin.MCAP, skip_steps=(),
             ("/desired_trajectory", "trajectory_msgs/msg/JointTrajectory"),
             ("/pressure_commands", "std_msgs/msg/Float64MultiArray"),
             ("/muscle_pressures", "std_msgs/msg/Float64MultiArray"),
+            ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
         )}
 
         def put(name, log_ns, msg):
@@ -99,6 +102,13 @@ def write_bag(path, *, streamed=True, storage=StoragePlugin.MCAP, skip_steps=(),
             put("/muscle_pressures", log + 2000, _pressures(cmd))
             if k not in drop_commands:
                 put("/pressure_commands", log + 3000, _pressures(cmd))
+            if k % GAMMA_EVERY == 0:  # the controller's γ report: its key names, stamped on the wall clock
+                kv = T["diagnostic_msgs/msg/KeyValue"]
+                status = T["diagnostic_msgs/msg/DiagnosticStatus"](
+                    level=0, name="controller_node: controller", message="tracking", hardware_id="",
+                    values=[kv(key="e_rad[joint1]", value="0.1"), kv(key="gamma_rad_s2[joint1]", value=str(float(k))),
+                            kv(key="gamma_rad_s2[joint2]", value=str(2.0 * k))])
+                put("/diagnostics", log + 4000, T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(1.7e9 + tk), status=[status]))
     return t
 
 
@@ -135,6 +145,8 @@ def test_forces_are_the_model_at_recorded_q_and_pressures(tmp_path, scenario):
     direct = scenario.control.manipulator.muscle_forces(run.q[k], run.p_applied[k])
     np.testing.assert_allclose(run.force[k], direct)
     np.testing.assert_allclose(run.q_ref[k], desired(run.t[k])[0], atol=1e-12)
+    held_since = GAMMA_EVERY * (k // GAMMA_EVERY)  # γ is held from the report at or before t_k
+    np.testing.assert_allclose(run.gamma[k], [held_since, 2.0 * held_since])
 
 
 def test_sqlite3_bag_and_dropped_steps(tmp_path, scenario):
@@ -168,10 +180,17 @@ def test_delta_p_recovery():
 
 
 def test_pairing_and_hold():
-    states = np.arange(5) * 1.0
-    assert pair_with_states(states, states + 0.1)[1] == "order"
-    index, rule = pair_with_states(states, np.array([0.5, 2.5, 3.5]))
-    assert rule == "receive_time" and index.tolist() == [0, 2, 3]
+    # state 0 sent three times (a simulator waiting at t = 0), then states 1..3
+    states = joint_state_stream([(int(r * 1e9), SimpleNamespace(name=["j"], position=[0.0], velocity=[], effort=[],
+                                                                header=SimpleNamespace(stamp=_time(s))))
+                                 for r, s in ((0, 0.0), (1, 0.0), (2, 0.0), (3, 0.001), (4, 0.002), (5, 0.003))])
+    assert states.t.size == 4 and states.raw_index.tolist() == [0, 0, 0, 1, 2, 3]
+    index, rule = pair_with_states(states, np.arange(6) + 0.1)  # one pressure message per state message
+    assert rule == "order" and index.tolist() == [0, 0, 0, 1, 2, 3]
+    index, rule = pair_with_states(states, np.arange(4) + 2.5)  # one command per distinct state
+    assert rule == "order" and index.tolist() == [0, 1, 2, 3]
+    index, rule = pair_with_states(states, np.array([-1.0, 3.5]))
+    assert rule == "receive_time" and index.tolist() == [-1, 1]
     held = on_state_axis(5, np.array([1, 3]), np.array([10.0, 30.0]))
     assert np.isnan(held[0]) and held[1:].tolist() == [10.0, 10.0, 30.0, 30.0]
 

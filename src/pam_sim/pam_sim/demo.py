@@ -6,13 +6,17 @@ recorder (``pam-arm record``) and the trajectory, controller and simulator nodes
 and waits for the simulator to finish ``--duration`` seconds of simulation time.
 
 DDS discovery between two processes on loopback usually takes milliseconds but now and then
-waits for the next periodic participant announcement (every 3 s by default); a late match
-would make the controller hold position for lack of a trajectory, or the recorder miss the
-first states. So: the recorder, trajectory and controller nodes start first; once the recorder
-has received the trajectory, the demo waits :data:`SETTLE_S` (longer than that period, so
-every pair of them has met) and starts the simulator, which waits at t = 0 until the first
-command. A run whose bag does not hold every step from t = 0, or in which the simulator
-stepped without a command, is reported and run once more.
+waits for the next periodic participant announcement (every 3 s by default). A process that
+starts the loop while the recorder has not yet matched it would leave the first steps out of
+the bag (measured: 33 and 175 steps lost when the simulator started last). So the trajectory
+node, whose plan starts the loop, starts last: first the recorder, the controller (which waits
+up to :data:`TRAJECTORY_WAIT_S` for a plan) and the simulator (which waits at t = 0 for the
+first command, republishing its state); once the recorder has received that state, the demo
+waits :data:`SETTLE_S` (longer than the announcement period, so the recorder has met the
+controller too) and starts the trajectory node. Its plan is transient-local, so the recorder
+gets it even if it matches the trajectory node a little later. A run whose bag does not hold
+every step from t = 0, or in which the simulator stepped without a command, is reported and
+run once more.
 
 Then the bags are reported (:mod:`pam_sim.report`), the figures written, and a Table 3
 comparison printed: the paper's numbers, the ROS runs and, unless ``--no-offline``, the
@@ -51,7 +55,11 @@ READY_TIMEOUT_S = 60.0
 """Wall time [s] allowed for the recorder to receive the first state and trajectory."""
 
 SETTLE_S = 3.5
-"""Wall time [s] between the recorder's first trajectory message and the simulator's start."""
+"""Wall time [s] between the recorder's first ``joint_states`` and the trajectory node's start."""
+
+TRAJECTORY_WAIT_S = 60.0
+"""The controller's ``trajectory_wait_s`` [s] in the demo (node default 2 s): how long the first
+state waits for the plan, which the demo publishes last."""
 
 WATCHDOG_S = 2.0
 """The simulator's ``watchdog_timeout_s`` [s] in the demo (node default 0.1 s). In lockstep a
@@ -173,6 +181,7 @@ def run_graph(kind: str, config_path: Path, bag: Path, duration_s: float, logs: 
     env = bringup.node_environment()
     nodes = {n.name: n for n in bringup.node_commands(config_path, "lockstep", duration_s)}
     nodes["sim_node"].argv.extend(["-p", f"watchdog_timeout_s:={WATCHDOG_S}"])
+    nodes["controller_node"].argv.extend(["-p", f"trajectory_wait_s:={TRAJECTORY_WAIT_S}"])
     record_cmd = [sys.executable, "-m", "pam_sim.cli", "record", "-o", str(bag)]
     procs: dict[str, subprocess.Popen[Any]] = {}
     log_files = []
@@ -188,15 +197,15 @@ def run_graph(kind: str, config_path: Path, bag: Path, duration_s: float, logs: 
                                              stderr=subprocess.PIPE, text=True)
         watcher = LineWatcher(procs["recorder"].stderr)
         watcher.start()
-        for name in ("trajectory_node", "controller_node"):
+        for name in ("controller_node", "sim_node"):
             start(name, nodes[name].argv)
-        ready = f"{FIRST_MESSAGE_LOG} /{topics.DESIRED_TRAJECTORY}"
+        ready = f"{FIRST_MESSAGE_LOG} /{topics.JOINT_STATES}"
         if not watcher.wait_for({ready}, READY_TIMEOUT_S, lambda: all(p.poll() is None for p in procs.values())):
-            raise DemoError(f"{kind}: the recorder did not receive /{topics.DESIRED_TRAJECTORY} within "
+            raise DemoError(f"{kind}: the recorder did not receive /{topics.JOINT_STATES} within "
                             f"{READY_TIMEOUT_S:g} s; recorder said: {' | '.join(watcher.lines)}; logs in {logs}/")
         time.sleep(SETTLE_S)
         progress = ClockProgress(kind.upper(), duration_s)
-        start("sim_node", nodes["sim_node"].argv)
+        start("trajectory_node", nodes["trajectory_node"].argv)
         code = bringup.supervise(procs, "sim_node")
         if code != 0:
             raise DemoError(f"{kind}: a process failed (exit {code}); recorder said: {' | '.join(watcher.lines[-3:])}; "
@@ -286,8 +295,8 @@ def run(args: argparse.Namespace) -> int:
             for attempt in range(1, ATTEMPTS + 1):
                 if bag.exists():
                     shutil.rmtree(bag)
-                print(f"[{i}/{len(CONTROLLERS)}] {kind.upper()}: recorder, trajectory and controller nodes, "
-                      f"then the simulator", flush=True)
+                print(f"[{i}/{len(CONTROLLERS)}] {kind.upper()}: recorder, controller and simulator, "
+                      f"then the trajectory node", flush=True)
                 run_graph(kind, config_file, bag, duration, logs)
                 check, _ = report([bag], [kind], scenario, None)
                 problems = lockstep_warnings(kind.upper(), check[kind], duration, scenario.settings.rate_hz)

@@ -20,6 +20,7 @@ import dataclasses
 import importlib
 import os
 import resource
+import shutil
 import signal
 import sys
 import time
@@ -485,30 +486,33 @@ def record(
         node = rclpy.create_node(node_name, context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        recorder = Recorder(node, bag, wanted, log)
-        log(f"record: writing {out} ({storage}); topics: {' '.join(recorder.resolved)}")
+        log(f"record: writing {out} ({storage})")
+        try:
+            recorder = Recorder(node, bag, wanted, log)
+        except RuntimeError as exc:  # rclpy's RCLError for an invalid topic name
+            bag.close()
+            shutil.rmtree(bag.path)  # created just now and empty: let the same -o work next time
+            raise RecordError(f"invalid topic name among {list(wanted)}: {exc}") from None
         deadline = None if duration_s is None else time.monotonic() + duration_s
         next_poll = 0.0
-        try:
-            while stop.signal is None and bag.stop_reason is None:
-                now = time.monotonic()
-                if deadline is not None and now >= deadline:
-                    break
-                if now >= next_poll:
-                    recorder.poll_graph()
-                    next_poll = now + GRAPH_POLL_S
-                executor.spin_once(timeout_sec=0.05)
-            drain(executor, lambda: bag.message_count)
-        finally:
-            for sub in recorder.subscriptions.values():
-                node.destroy_subscription(sub)
-            executor.shutdown()
-            node.destroy_node()
-            bag.close()
+        while stop.signal is None and bag.stop_reason is None:
+            now = time.monotonic()
+            if deadline is not None and now >= deadline:
+                break
+            if now >= next_poll:
+                recorder.poll_graph()
+                next_poll = now + GRAPH_POLL_S
+            executor.spin_once(timeout_sec=0.05)
+        drain(executor, lambda: bag.message_count)
+        executor.shutdown()
+        node.destroy_node()
     finally:
-        stop.restore()
-        with suppress(Exception):
-            rclpy.shutdown(context=context)
+        try:
+            bag.close()
+        finally:
+            stop.restore()
+            with suppress(Exception):
+                rclpy.shutdown(context=context)
     if recorder.missing:
         log(f"record: nothing received on: {' '.join(recorder.missing)}")
     return bag

@@ -21,8 +21,10 @@ Signals (SI units; pressures Pa gauge)
   Clipped commands do not give back the controller's ΔP.
 * muscle pressures: ``muscle_pressures`` (the commands if the bag has none); forces [N] from the
   model (``pam_model``, configuration ``--config``) at the recorded q and muscle pressures.
-* adaptive gain γ [rad/s²]: from ``/diagnostics`` key-values ``gamma[<joint>]`` if the controller
-  published them (held between reports), otherwise not available (NaN in the figures).
+* adaptive gain γ [rad/s²]: from ``/diagnostics`` key-values ``gamma_rad_s2[<joint>]`` (the
+  controller node reports them at 1 Hz of wall time), placed by receive time like the pressure
+  streams (their stamps may be on another clock) and held between reports, so the γ figure of a
+  recorded run is a staircase; NaN (no curve) if the bag has none.
 
 Metrics are :func:`pam_sim.metrics.run_metrics` over the samples where e, ΔP and pressures are
 all defined, plus loop timing of the stamps and of the bag receive times (rate, jitter, dropped
@@ -37,7 +39,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Optional, Sequence
+from typing import Any, Iterable, Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -48,7 +50,8 @@ from .metrics import run_metrics
 from .recorder import suite_topic
 
 SUITE_TYPES = {name: spec.type_name for name, spec in topics.TOPICS.items()}
-_GAMMA_KEY = re.compile(r"^gamma[\[_ ]?\s*(?P<joint>[^\]\s]+)?\]?$")
+GAMMA_KEY = re.compile(r"^gamma(?:_rad_s2)?\[(?P<joint>[^\]]+)\]$")
+"""Diagnostic key of the adaptive gain of one joint: ``gamma_rad_s2[joint1]`` (the controller node's) or ``gamma[joint1]``."""
 
 
 class ReportError(ValueError):
@@ -132,10 +135,46 @@ class RunSignals:
     notes: dict[str, Any] = field(default_factory=dict)
 
 
-def _joint_states(items: Sequence[tuple[int, Any]]) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray, int]:
-    """(names, stamps [s], q (K, n) [rad], receive times [s], rejected count), sorted by stamp."""
+class StateStream(NamedTuple):
+    """The valid ``joint_states`` of a bag.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Joint order (the first message's).
+    t : ndarray (K,)
+        Distinct stamps [s], increasing.
+    q : ndarray (K, n)
+        Positions [rad] (the last message of each stamp).
+    receive_s : ndarray (K,)
+        Receive time [s] of that message.
+    raw_receive_s : ndarray (R,)
+        Receive times [s] of every valid message, in receive order.
+    raw_index : ndarray (R,)
+        For each of those, the index of its stamp in ``t``.
+    rejected : int
+        Messages that failed validation.
+    """
+
+    names: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    receive_s: np.ndarray
+    raw_receive_s: np.ndarray
+    raw_index: np.ndarray
+    rejected: int
+
+
+def joint_state_stream(items: Sequence[tuple[int, Any]]) -> StateStream:
+    """Validate and index the ``joint_states`` (receive time [ns], message) items of a bag.
+
+    Raises
+    ------
+    ReportError
+        If none is valid.
+    """
     names: Optional[tuple[str, ...]] = None
-    rows, rejected = [], 0
+    stamps, receive, positions, rejected = [], [], [], 0
     for log_ns, msg in items:
         try:
             names = names or tuple(str(n) for n in msg.name)
@@ -143,19 +182,16 @@ def _joint_states(items: Sequence[tuple[int, Any]]) -> tuple[tuple[str, ...], np
         except MessageError:
             rejected += 1
             continue
-        rows.append((sample.stamp_s, log_ns * 1e-9, sample.q))
-    if not rows:
+        stamps.append(sample.stamp_s)
+        receive.append(log_ns * 1e-9)
+        positions.append(sample.q)
+    if not stamps:
         raise ReportError("no valid joint_states message")
-    rows.sort(key=lambda r: r[0])
-    stamps = np.array([r[0] for r in rows])
-    keep = np.append(np.diff(stamps) > 0, True)  # equal stamps: keep the last
-    return (
-        names,
-        stamps[keep],
-        np.array([r[2] for r in rows])[keep],
-        np.array([r[1] for r in rows])[keep],
-        rejected,
-    )
+    t, raw_index = np.unique(np.array(stamps), return_inverse=True)
+    last = np.zeros(t.size, dtype=int)
+    last[raw_index] = np.arange(raw_index.size)  # the last message of each stamp wins
+    receive_arr = np.array(receive)
+    return StateStream(names, t, np.array(positions)[last], receive_arr[last], receive_arr, raw_index, rejected)
 
 
 def desired_at(items: Iterable[tuple[int, Any]], names: Sequence[str], t: np.ndarray) -> tuple[np.ndarray, int]:
@@ -185,18 +221,26 @@ def desired_at(items: Iterable[tuple[int, Any]], names: Sequence[str], t: np.nda
     return out, rejected
 
 
-def pair_with_states(state_receive_s: np.ndarray, receive_s: np.ndarray) -> tuple[np.ndarray, str]:
-    """The state index each header-less message belongs to, and the rule used ('order' or 'receive_time').
+def pair_with_states(states: StateStream, receive_s: np.ndarray) -> tuple[np.ndarray, str]:
+    """The state (index into ``states.t``) each header-less message belongs to, and the rule used.
 
-    By order when there are as many messages as states or one fewer; otherwise each message
-    belongs to the latest state received before it (−1 if none).
+    'order' when there are as many messages as state messages, or as distinct stamps, or one
+    fewer (the k-th message answers or accompanies the k-th state); otherwise 'receive_time':
+    each message belongs to the latest state received before it (−1 if none).
     """
-    k, m = state_receive_s.size, receive_s.size
-    if m in (k, k - 1):
+    m = receive_s.size
+    if m in (states.raw_index.size, states.raw_index.size - 1):
+        return states.raw_index[:m], "order"
+    if m in (states.t.size, states.t.size - 1):
         return np.arange(m), "order"
-    order = np.argsort(state_receive_s, kind="stable")
-    pos = np.searchsorted(state_receive_s[order], receive_s, side="right") - 1
-    return np.where(pos >= 0, order[np.maximum(pos, 0)], -1), "receive_time"
+    return latest_state_before(states, receive_s), "receive_time"
+
+
+def latest_state_before(states: StateStream, receive_s: np.ndarray) -> np.ndarray:
+    """Index into ``states.t`` of the latest state received at or before each time [s] (−1 if none)."""
+    order = np.argsort(states.raw_receive_s, kind="stable")
+    pos = np.searchsorted(states.raw_receive_s[order], receive_s, side="right") - 1
+    return np.where(pos >= 0, states.raw_index[order][np.maximum(pos, 0)], -1)
 
 
 def on_state_axis(k: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -234,33 +278,28 @@ def delta_p(commands: np.ndarray, p0: np.ndarray) -> np.ndarray:
     return 0.5 * (rel[..., 0] - rel[..., 1])
 
 
-def gamma_from_diagnostics(items: Sequence[tuple[int, Any]], names: Sequence[str], t: np.ndarray) -> np.ndarray:
-    """γ (K, n) [rad/s²] at stamps t from ``gamma[<joint>]`` diagnostic values (held); NaN if absent."""
-    stamps, rows = [], []
-    for _, msg in items:
-        row = np.full(len(names), np.nan)
+def gamma_from_diagnostics(items: Sequence[tuple[int, Any]], states: StateStream) -> np.ndarray:
+    """γ (K, n) [rad/s²] on the state axis from :data:`GAMMA_KEY` diagnostic values; NaN before the first.
+
+    Each report belongs to the latest state received before it (by bag receive time: the
+    diagnostics stamp may be on another clock than the states') and holds until the next.
+    """
+    receive, rows = [], []
+    for log_ns, msg in items:
+        row = np.full(len(states.names), np.nan)
         for status in msg.status:
             for kv in status.values:
-                match = _GAMMA_KEY.match(kv.key)
-                if not match:
-                    continue
-                joint = match.group("joint")
-                j = names.index(joint) if joint in names else (int(joint) - 1 if joint and joint.isdigit() else -1)
-                try:
-                    if 0 <= j < len(names):
-                        row[j] = float(kv.value)
-                except ValueError:
-                    continue
+                match = GAMMA_KEY.match(kv.key)
+                if match and match.group("joint") in states.names:
+                    try:
+                        row[states.names.index(match.group("joint"))] = float(kv.value)
+                    except ValueError:
+                        continue
         if np.any(np.isfinite(row)):
-            stamps.append(time_to_seconds(msg.header.stamp))
+            receive.append(log_ns * 1e-9)
             rows.append(row)
-    if not rows:
-        return np.full((t.size, len(names)), np.nan)
-    order = np.argsort(stamps, kind="stable")
-    index = np.searchsorted(np.asarray(stamps)[order], t, side="right") - 1
-    held = np.asarray(rows)[order][np.maximum(index, 0)]
-    held[index < 0] = np.nan
-    return held
+    values = np.asarray(rows).reshape(-1, len(states.names))
+    return on_state_axis(states.t.size, latest_state_before(states, np.asarray(receive)), values)
 
 
 def signals_from_bag(bag: BagMessages, scenario: Any) -> RunSignals:
@@ -278,18 +317,19 @@ def signals_from_bag(bag: BagMessages, scenario: Any) -> RunSignals:
         Without valid ``joint_states``, or if their joint count differs from the model's.
     """
     msgs = bag.messages
-    names, t, q, receive, rejected_states = _joint_states(msgs.get(topics.JOINT_STATES, []))
+    states = joint_state_stream(msgs.get(topics.JOINT_STATES, []))
+    names, t, q = states.names, states.t, states.q
     n, k = len(names), t.size
     manipulator = scenario.control.manipulator
     if n != manipulator.dof:
         raise ReportError(f"{bag.path}: joint_states have {n} joints {list(names)}, the model has {manipulator.dof}")
     q_ref, rejected_desired = desired_at(msgs.get(topics.DESIRED_TRAJECTORY, []), names, t)
-    notes: dict[str, Any] = {"rejected": {topics.JOINT_STATES: rejected_states, topics.DESIRED_TRAJECTORY: rejected_desired}}
+    notes: dict[str, Any] = {"rejected": {topics.JOINT_STATES: states.rejected, topics.DESIRED_TRAJECTORY: rejected_desired}}
     streams = {}
     for topic in (topics.PRESSURE_COMMANDS, topics.MUSCLE_PRESSURES):
         recv, values, valid = _pressure_stream(msgs.get(topic, []), n)
         notes["rejected"][topic] = int(np.sum(~valid))
-        index, rule = pair_with_states(receive, recv)  # rejected messages keep their place in the order
+        index, rule = pair_with_states(states, recv)  # rejected messages keep their place in the order
         notes[f"{topic}_pairing"] = rule if valid.any() else None
         streams[topic] = on_state_axis(k, index[valid], values[valid])
     commands = streams[topics.PRESSURE_COMMANDS]
@@ -302,9 +342,9 @@ def signals_from_bag(bag: BagMessages, scenario: Any) -> RunSignals:
     force[~np.isfinite(pressures)] = np.nan
     return RunSignals(
         t=t, q=q, q_ref=q_ref, error=q - q_ref,
-        gamma=gamma_from_diagnostics(msgs.get(topics.DIAGNOSTICS, []), names, t),
+        gamma=gamma_from_diagnostics(msgs.get(topics.DIAGNOSTICS, []), states),
         dp=delta_p(commands, scenario.control.p0), p_applied=pressures, force=force,
-        receive_s=receive, joint_names=names, notes=notes,
+        receive_s=states.receive_s, joint_names=names, notes=notes,
     )
 
 
