@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from typing import Any, Callable, Iterator, Optional, TextIO
@@ -247,8 +248,8 @@ def run(args: argparse.Namespace) -> int:
     except LookupError as exc:
         print(f"pam-arm echo: error: {exc}", file=sys.stderr)
         status = 1
-    except BrokenPipeError:
-        sys.stderr.close()  # the reader (e.g. `head`) went away: stop quietly
+    except BrokenPipeError:  # the reader (e.g. `head`) went away: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     finally:
         stop.restore()
         rclpy.shutdown(context=context)
