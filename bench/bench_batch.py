@@ -43,9 +43,9 @@ def main(argv: list[str] | None = None) -> int:
 
     scenario = load_scenario(default_config_path()).replace(duration_s=args.duration, rate_hz=1000.0, scheme="sampled")
     steps = scenario.settings.samples
-    print(f"batch benchmark: paper scenario, {args.duration:g} s at 1 kHz ({steps} steps), "
-          f"{default_workers()} usable core(s), load average {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"batch benchmark: paper scenario, {args.duration:g} s at 1 kHz ({steps} steps), {default_workers()} usable core(s)", flush=True)
 
+    bench("batch.load_average_1min", os.getloadavg()[0], "runnable processes (other load skews every figure)")
     _, single = timed(scenario.run)
     bench("batch.single_run_stored_wall", single, "s")
     _, one = timed(lambda: run_batch(scenario, Draws.from_scenario(scenario), workers=1))

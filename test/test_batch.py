@@ -139,7 +139,7 @@ def test_chunks_workers_and_shards_give_the_same_runs(short_mc, tmp_path):
     for other in (chunked, merged):
         np.testing.assert_array_equal(other.index, whole.index)
         for key, value in whole.metrics.items():
-            np.testing.assert_allclose(other[key], value, rtol=1e-12, atol=0, err_msg=key)
+            np.testing.assert_array_equal(other[key], value, err_msg=key)  # bit for bit: a seed reproduces
 
 
 def test_diverging_run_is_retired_without_disturbing_the_others(paper_cfg):
