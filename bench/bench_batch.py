@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     steps = scenario.settings.samples
     print(f"batch benchmark: paper scenario, {args.duration:g} s at 1 kHz ({steps} steps), {default_workers()} usable core(s)", flush=True)
 
-    bench("batch.load_average_1min", os.getloadavg()[0], "runnable processes (other load skews every figure)")
+    bench("batch.load_average_1min", os.getloadavg()[0], "processes")  # other load skews every figure
     _, single = timed(scenario.run)
     bench("batch.single_run_stored_wall", single, "s")
     _, one = timed(lambda: run_batch(scenario, Draws.from_scenario(scenario), workers=1))
