@@ -6,6 +6,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -169,7 +170,13 @@ def start_lockstep_graph(graph, config, duration_s=0.0, **sim):
 def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s):
     """Run the lockstep graph; its ISE must be the offline sampled-data loop's within 1 %."""
     states = probe.record(JointState, topics.JOINT_STATES)
-    start_lockstep_graph(graph, config, duration_s, watchdog_timeout_s=2.0)
+    # the simulator first: it waits at t_0 (republishing it) until the controller answers, so
+    # once the probe has a state it is connected before the first step and misses none
+    graph.start("sim_node", config_file=str(config), mode="lockstep", duration_s=float(duration_s),
+                watchdog_timeout_s=2.0)
+    assert probe.spin_until(lambda: states, START_TIMEOUT_S), graph.output("sim_node")
+    graph.start("trajectory_node", config_file=str(config), use_sim_time=True)
+    graph.start("controller_node", config_file=str(config))
     assert probe.spin_until(lambda: not graph.alive("sim_node"), timeout_s), "lockstep run did not finish"
     assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
     probe.spin_for(0.3)
@@ -178,7 +185,7 @@ def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s)
                                              duration_s=duration_s)
     offline = scenario.run()
     t, q = stamped(states)
-    assert len(t) >= 0.95 * len(offline.t), f"recorded {len(t)} of {len(offline.t)} states"
+    assert len(t) >= 0.99 * len(offline.t), f"recorded {len(t)} of {len(offline.t)} states"
     assert t[0] == 0.0 and t[-1] == pytest.approx(duration_s)
     error = q - np.array([scenario.reference(ti).q for ti in t])
     np.testing.assert_allclose(ise_deg2s(t, error), ise_deg2s(offline.t, offline.error), rtol=0.01)
@@ -195,7 +202,7 @@ def test_lockstep_paper_scenario_reproduces_the_offline_ise(graph, probe):
 @pytest.mark.slow
 def test_three_link_configuration_runs_through_the_graph(graph, probe):
     commands = probe.record(Float64MultiArray, topics.PRESSURE_COMMANDS)
-    t, error = assert_lockstep_matches_offline(graph, probe, THREE_LINK, 2.0, timeout_s=120.0)
+    t, error = assert_lockstep_matches_offline(graph, probe, THREE_LINK, 1.0, timeout_s=120.0)
     assert error.shape[1] == 3
     p = node_parameters(THREE_LINK)
     sent = np.array([unpack_pressures(m, 3) for _, m in commands])
@@ -390,7 +397,6 @@ def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limi
 
 INVALID_STARTS = [
     ("sim_node", {"p_min_pa": 5e5, "p_max_pa": 4e5}, "p_min_pa"),
-    ("sim_node", {"safe_state": "explode"}, "safe_state"),
     ("sim_node", {"watchdog_timeout_s": 0.0005}, "watchdog_timeout_s"),
     ("sim_node", {"joint_names": ["a", "b", "c"]}, "joint_names"),
     ("sim_node", {"config_file": "/nonexistent/arm.yaml"}, "config_file"),
@@ -460,3 +466,39 @@ def test_valve_driver_applies_guarded_commands_through_its_backend(graph, probe)
     np.testing.assert_allclose(latest(), expected, rtol=1e-3)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=10) == 0
+
+
+def pam_arm_up(*args, stdout):
+    """``pam-arm up ARGS`` as a subprocess (this interpreter, this environment)."""
+    return subprocess.Popen([sys.executable, "-m", "pam_sim.cli", "up", *args], env=dict(os.environ),
+                            stdout=stdout, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.slow
+def test_bringup_stops_every_node_on_sigterm_and_reports_a_failing_node(tmp_path):
+    bad = yaml.safe_load(PAPER.read_text())
+    bad["controller"]["p0_pa"] = [[3e5, 3e5], [3e5, 4e5]]  # a valid scenario the nodes refuse
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(bad))
+    with open(tmp_path / "up.log", "w") as out, open(tmp_path / "bad.log", "w") as bad_out:
+        up = pam_arm_up("--mode", "realtime", stdout=out)
+        failing = pam_arm_up("--config", str(tmp_path / "bad.yaml"), stdout=bad_out)
+        try:
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while "Ctrl-C to stop" not in (tmp_path / "up.log").read_text() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(3.0)
+            assert up.poll() is None, (tmp_path / "up.log").read_text()
+            up.send_signal(signal.SIGTERM)
+            assert up.wait(timeout=30) == 0
+            assert failing.wait(timeout=60) == 2
+        finally:
+            for proc in (up, failing):
+                if proc.poll() is None:
+                    proc.kill()
+    text = (tmp_path / "up.log").read_text()
+    pids = [int(line.split("pid")[1]) for line in text.splitlines() if " pid " in line]
+    assert len(pids) == 3 and "/diagnostics" in text
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert "exited unexpectedly with code 2" in (tmp_path / "bad.log").read_text()

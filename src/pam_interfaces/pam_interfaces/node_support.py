@@ -357,13 +357,18 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
     Returns
     -------
     int
-        :data:`EXIT_INVALID` on an invalid parameter or configuration, the node's
+        :data:`EXIT_INVALID` on invalid arguments, parameters or configuration, the node's
         ``exit_code`` when it finished, :data:`EXIT_OK` after SIGINT/SIGTERM.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation
 
-    rclpy.init(args=list(sys.argv if args is None else args))
+    try:
+        rclpy.init(args=list(sys.argv if args is None else args))
+    except rclpy_implementation.RCLError as exc:  # e.g. an unparsable -p override
+        print(f"{name}: invalid command-line arguments: {exc}", file=sys.stderr, flush=True)
+        return EXIT_INVALID
     node = None
     try:
         try:

@@ -158,6 +158,14 @@ def _on_sigterm(signum: int, frame: Any) -> None:
     raise _Terminated
 
 
+def _duration(text: str) -> float:
+    """argparse type of ``--duration``: a finite number of seconds >= 0."""
+    value = float(text)
+    if not (0.0 <= value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text!r}")
+    return value
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``pam-arm up``."""
     parser.add_argument("--config", type=Path, default=None,
@@ -165,14 +173,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                         help="lockstep: the simulator steps once per command and owns /clock; "
                              "realtime: wall-clock paced (default: lockstep)")
-    parser.add_argument("--duration", type=float, default=0.0, metavar="S",
+    parser.add_argument("--duration", type=_duration, default=0.0, metavar="S",
                         help="run length [s] (simulation time in lockstep); 0 = until Ctrl-C (default)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Start the graph, supervise it, stop it; see the module docstring for exit codes."""
-    if not (args.duration >= 0.0 and args.duration < float("inf")):
-        raise SystemExit(f"pam-arm up: --duration must be a finite number >= 0, got {args.duration!r}")
     config = (args.config or default_config_path()).resolve()
     scenario = load_scenario(config)  # fail fast on an invalid file (ConfigError -> exit 2)
     env = node_environment()
