@@ -7,7 +7,8 @@
 2. ``--runs`` Monte-Carlo runs of the paper scenario (mass ± 20 %, disturbance × U[0, 2], random
    phases) at 1 kHz with the default worker count: the issue's target is 1,000 runs of 10 s
    in ≤ 60 s on a 2-core machine.
-3. A fifth of those runs in one process and on ``--workers`` processes: the parallel speed-up.
+3. The same runs over a fifth of the duration in one process and on ``--workers`` processes:
+   the parallel speed-up at the target's batch size.
 
 Figures are printed as ``BENCH name value unit`` lines (bench/README.md).
 """
@@ -64,10 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         bench("batch.target_fraction_used", wall * 1000 / args.runs / TARGET_S, "ratio")
     bench("batch.failed_runs", int(result["failed"].sum()), "runs")
 
-    part = draws.take(slice(0, max(1, args.runs // 5)))
-    _, serial = timed(lambda: run_batch(scenario, part, workers=1))
-    _, parallel = timed(lambda: run_batch(scenario, part, workers=args.workers, chunk_size=-(-len(part) // args.workers)))
-    bench("batch.one_process_us_per_run_step", serial / (len(part) * steps) * 1e6, "us")
+    short = scenario.replace(duration_s=args.duration / 5)
+    _, serial = timed(lambda: run_batch(short, draws, workers=1))
+    _, parallel = timed(lambda: run_batch(short, draws, workers=args.workers, chunk_size=-(-len(draws) // args.workers)))
+    bench("batch.one_process_us_per_run_step", serial / (len(draws) * short.settings.samples) * 1e6, "us")
     bench(f"batch.parallel_speedup_{args.workers}_workers", serial / parallel, "ratio")
     return 0
 

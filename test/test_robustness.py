@@ -51,3 +51,5 @@ def test_study_and_merged_shards_agree(tmp_path, capsys):
     capsys.readouterr()
     assert main(["robustness", "--merge", parts[0], parts[0], "--out", str(merged)]) == 2
     assert "rows" in capsys.readouterr().err
+    assert main(["robustness", *SMALL, "--shard", "0/2"]) == 2
+    assert "--save" in capsys.readouterr().err

@@ -49,8 +49,9 @@ from .simulate import sampled_steps
 GAIN_NAMES = tuple(f.name for f in dataclasses.fields(Gains))
 #: Largest chunk stepped at once: ~2 kB of state and temporaries per run.
 MAX_CHUNK = 2048
-#: Below this many runs per worker, extra processes cost more than they gain.
-MIN_RUNS_PER_WORKER = 32
+#: Fewer runs per worker than this and a process's fixed cost per step (~0.6 ms of Python and
+#: numpy call overhead, against ~3 µs per run) eats the gain of a second core.
+MIN_RUNS_PER_WORKER = 128
 #: Stretch margin kept from the muscle's geometric limits before a run is retired [-].
 STRETCH_MARGIN = 5e-3
 #: Force scale making slack violations comparable with pressure ones [N].

@@ -140,7 +140,8 @@ def print_summary(summary: Mapping[str, Mapping[str, Any]], file: Any = sys.stdo
     for name, s in summary.items():
         q = s["ise_total"]
         parts = ", ".join(f"{k} {v:.0%}" for k, v in s["violation_fraction"].items())
-        print(f"{name:10s} {q['median']:13.4g} {q['p95']:10.4g} {q['worst']:10.4g} {s['any_violation_fraction']:10.1%}  {parts}", file=file)
+        print(f"{name:10s} {q['median']:13.4g} {q['p95']:10.4g} {q['worst']:10.4g} {s['any_violation_fraction']:10.1%}  {parts}"
+              f"; worst run: table row {s['worst_row']}", file=file)
         for j, qj in enumerate(s["ise_joint"]):
             print(f"{'  joint ' + str(j + 1):10s} {qj['median']:13.4g} {qj['p95']:10.4g} {qj['worst']:10.4g}", file=file)
 
@@ -188,6 +189,8 @@ def simulate_table(scenario: Scenario, args: argparse.Namespace) -> dict[str, Ba
 
 def run(args: argparse.Namespace) -> int:
     """Run or merge the study, print the summary, write summary.json and plots; returns 0."""
+    if args.shard is not None and args.save is None:
+        raise ConfigError("--shard needs --save PREFIX (the shard's results are merged later with --merge)")
     if args.merge:
         results = merge(args.merge)
         p_max = float(next(iter(results.values())).meta.get("p_max_pa", 800e3))
