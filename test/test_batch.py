@@ -182,3 +182,20 @@ def test_violations_measure_distance_to_each_limit():
     np.testing.assert_allclose(v["slack"], [0.0, 50.0 / batch.FORCE_SCALE_N])
     np.testing.assert_allclose(v["chatter"], [0.0, 0.5])
     assert "slack" not in BatchResult(np.arange(2), metrics).violations(8e5, slack=False)
+
+
+def test_repeated_model_evaluations_are_reused_only_for_equal_arguments():
+    from pam_model.manipulator import PamManipulator
+
+    man, fresh = PamManipulator.paper(), PamManipulator.paper()
+    q = np.array([[0.3, -0.2], [0.1, 0.4]])
+    first = man.gain_and_offset(q)
+    assert man.gain_and_offset(q.copy())[0] is first[0]  # equal values: the kept result
+    q[1, 0] += 1e-3  # in place, as the batch runner resets a retired run
+    again = man.gain_and_offset(q)
+    for got, want in zip(again, fresh.gain_and_offset(q)):
+        np.testing.assert_array_equal(got, want)
+    assert not again[0].flags.writeable
+    assert man.arm.dynamics(q, q)[0].shape == (2, 2, 2)
+    for got, want in zip(man.arm.dynamics(q[0], q[0]), fresh.arm.dynamics(q[0], q[0])):  # same values, another shape
+        np.testing.assert_array_equal(got, want)
