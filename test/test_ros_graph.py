@@ -188,7 +188,9 @@ def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s)
     assert len(t) >= 0.99 * len(offline.t), f"recorded {len(t)} of {len(offline.t)} states"
     assert t[0] == 0.0 and t[-1] == pytest.approx(duration_s)
     error = q - np.array([scenario.reference(ti).q for ti in t])
-    np.testing.assert_allclose(ise_deg2s(t, error), ise_deg2s(offline.t, offline.error), rtol=0.01)
+    ise_graph, ise_offline = ise_deg2s(t, error), ise_deg2s(offline.t, offline.error)
+    print(f"{Path(config).name}: ISE graph {ise_graph}, offline {ise_offline} deg^2 s")
+    np.testing.assert_allclose(ise_graph, ise_offline, rtol=0.01)
     assert "watchdog trips 0" in graph.output("sim_node")
     return t, error
 

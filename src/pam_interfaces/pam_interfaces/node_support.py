@@ -7,7 +7,10 @@
 * :func:`declare` declares schema parameters (and node-local ones) with those
   defaults, validates them at start, makes the ones a node cannot change while
   running read-only, and installs run-time validation;
-* :func:`offer_message` / :func:`warn_decision` connect ``pressure_commands`` to a
+* :func:`node_config` declares ``config_file`` and loads it; :func:`joint_names`
+  checks the ``joint_names`` parameter against the configured arm;
+* :func:`offer_message`, :func:`warn_decision` and :func:`create_guard_services`
+  connect ``pressure_commands`` and the ``~/estop``/``~/reset`` services to a
   :class:`~pam_interfaces.command_guard.CommandGuard` (simulator and valve driver);
 * :func:`run_node` is the body of every node's ``main()``: it turns an invalid
   parameter into one clear line on stderr and exit code 2 *before* the node
