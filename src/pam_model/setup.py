@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'pam_model'
@@ -15,6 +17,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # config -> ../../config: the suite's YAML files, found via the ament index once installed
+        ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
     ],
     zip_safe=True,
     maintainer='pam_arm developers',

@@ -227,10 +227,10 @@ def joint_names(value: Sequence[str], n_joints: int) -> tuple[str, ...]:
 def node_config(node: Node) -> tuple[str, dict[str, Any]]:
     """Declare the read-only ``config_file`` parameter and load that YAML file.
 
-    An empty ``config_file`` means ``config/paper.yaml`` of the source tree
-    (``pam_sim.scenario.default_config_path``). The file is read with
-    ``pam_model.config.load_config``; both are imported here, lazily, so that
-    pam_interfaces itself depends on no other pam_arm package at import time.
+    An empty ``config_file`` means the paper's configuration
+    (``pam_model.config.default_config_path``). The file is read with
+    ``pam_model.config.load_config``, imported here, lazily, so that pam_interfaces
+    itself depends on no other pam_arm package at import time.
 
     Returns
     -------
@@ -242,13 +242,11 @@ def node_config(node: Node) -> tuple[str, dict[str, Any]]:
     ParameterError
         If the file cannot be found or read (naming ``config_file``).
     """
-    from pam_model.config import ConfigError, load_config
+    from pam_model.config import ConfigError, default_config_path, load_config
 
     path = declare(node, ["config_file"])["config_file"]
     try:
         if not path:
-            from pam_sim.scenario import default_config_path
-
             path = str(default_config_path())
         return path, load_config(path)
     except (ImportError, ConfigError) as exc:

@@ -189,6 +189,23 @@ def check_sections(cfg: Mapping[str, Any]) -> None:
         raise ConfigError(f"unknown section(s) {', '.join(unknown)}; allowed: {', '.join(CONFIG_SECTIONS)}")
 
 
+def default_config_path() -> Path:
+    """The paper's configuration ``paper.yaml``: ``config/`` of the source tree or of the working
+    directory, else ``share/pam_model/config/`` of an installed workspace (ament index)."""
+    for folder in (Path(__file__).resolve().parents[3] / "config", Path.cwd() / "config"):
+        if (folder / "paper.yaml").is_file():
+            return folder / "paper.yaml"
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("pam_model")) / "config" / "paper.yaml"
+    except (ImportError, LookupError, OSError):  # no ament index, or pam_model not in it
+        installed = None
+    if installed is not None and installed.is_file():
+        return installed
+    raise ConfigError("config/paper.yaml not found (source tree, working directory, share/pam_model); pass a config file")
+
+
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a YAML config file into a mapping; ConfigError on unreadable, non-mapping files or unknown sections."""
     try:

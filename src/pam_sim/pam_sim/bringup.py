@@ -32,9 +32,11 @@ import time
 from pathlib import Path
 from typing import Any, Final, NamedTuple
 
+from pam_model.config import default_config_path
+
 from pam_interfaces import topics
 
-from .scenario import default_config_path, load_scenario
+from .scenario import load_scenario
 
 STOP_TIMEOUT_S: Final[float] = 5.0
 POLL_S: Final[float] = 0.1

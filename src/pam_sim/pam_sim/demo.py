@@ -43,13 +43,14 @@ from typing import IO, Any, Optional
 
 import numpy as np
 import yaml
+from pam_model.config import default_config_path
 
 from pam_interfaces import topics
 
 from . import bringup
 from .experiment import CONTROLLERS, print_table
 from .recorder import FIRST_MESSAGE_LOG
-from .scenario import Scenario, default_config_path, load_scenario
+from .scenario import Scenario, load_scenario
 
 READY_TIMEOUT_S = 60.0
 """Wall time [s] allowed for the recorder to receive the first state and trajectory."""
@@ -106,12 +107,11 @@ class ClockProgress:
 
     def __init__(self, label: str, duration_s: float) -> None:
         import rclpy
+        from pam_interfaces.layout import time_to_seconds
+        from pam_interfaces.qos import qos_for
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
-
-        from pam_interfaces.layout import time_to_seconds
-        from pam_interfaces.qos import qos_for
 
         self.label, self.duration = label, duration_s
         self.context = rclpy.Context()
@@ -156,8 +156,9 @@ class ClockProgress:
 
 def graph_limits(config: dict[str, Any]) -> tuple[float, float]:
     """(p_min, p_max) [Pa] the node graph applies for this configuration (schema defaults + config)."""
-    from pam_interfaces import params
     from pam_interfaces.node_support import config_defaults
+
+    from pam_interfaces import params
 
     values = {**params.defaults(), **config_defaults(config)}
     return float(values["p_min_pa"]), float(values["p_max_pa"])

@@ -18,10 +18,11 @@ from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
+from pam_model.config import default_config_path
 
 from .metrics import ise_deg2s, run_metrics
 from .plant import Actuators
-from .scenario import Scenario, default_config_path, load_scenario
+from .scenario import Scenario, load_scenario
 from .simulate import SimResult, simulate
 
 #: Table 3 of the paper (ISE [deg²·s]; control-signal energy [Pa·s], equal for both controllers).

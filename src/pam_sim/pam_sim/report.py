@@ -474,7 +474,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Report on the bags; 1 if a bag cannot be used."""
-    from .scenario import default_config_path, load_scenario
+    from pam_model.config import default_config_path
+
+    from .scenario import load_scenario
 
     labels = args.label or [b.name or str(b) for b in args.bags]
     if len(labels) != len(args.bags) or len(set(labels)) != len(labels):

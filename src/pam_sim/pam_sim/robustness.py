@@ -22,12 +22,11 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-
-from pam_model.config import ConfigError
+from pam_model.config import ConfigError, default_config_path
 
 from .batch import BatchResult, monte_carlo_draws, run_batch
 from .plant import ACTUATOR_MODES
-from .scenario import Scenario, default_config_path, load_scenario
+from .scenario import Scenario, load_scenario
 
 CONTROLLERS = ("afftsmc", "abftsmc")
 

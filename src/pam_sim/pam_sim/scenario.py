@@ -117,12 +117,3 @@ def scenario_from_config(cfg: Mapping[str, Any]) -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """:func:`scenario_from_config` of a YAML file."""
     return scenario_from_config(load_config(path))
-
-
-def default_config_path() -> Path:
-    """config/paper.yaml of the source tree (found from this file, or the working directory)."""
-    for base in (Path(__file__).resolve().parents[3], Path.cwd()):
-        candidate = base / "config" / "paper.yaml"
-        if candidate.is_file():
-            return candidate
-    raise ConfigError("config/paper.yaml not found; pass --config FILE")

@@ -32,13 +32,12 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 import yaml
-
 from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
-from pam_model.config import ConfigError, load_config
+from pam_model.config import ConfigError, default_config_path, load_config
 
 from .batch import BatchResult, Draws, monte_carlo_draws, run_batch
 from .plant import ACTUATOR_MODES
-from .scenario import Scenario, default_config_path, scenario_from_config
+from .scenario import Scenario, scenario_from_config
 
 #: Score floor of an infeasible candidate (feasible costs are capped just below it).
 INFEASIBLE = 1e6

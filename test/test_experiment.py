@@ -1,0 +1,85 @@
+"""`pam-arm paper`: the Section 5 experiment runner, at a shortened duration."""
+import json
+
+import numpy as np
+import pytest
+
+from pam_model.config import default_config_path
+from pam_sim.cli import main
+from pam_sim.experiment import CONTROLLERS, experiment_plan, lumped_disturbance
+from pam_sim.metrics import ise_deg2s
+from pam_sim.scenario import load_scenario
+
+REQUIRED = ("controller", "mass_error", "p0_pa", "actuator_mode", "scheme", "rate_hz", "ise_deg2s",
+            "energy_abs_pas", "energy_sq", "rms_dp_pa", "min_pressure_pa", "seconds_below_zero_pressure",
+            "min_force_n", "seconds_slack", "wall_s")
+
+
+def test_plan_covers_section_5():
+    cases = {(s.controller, s.scheme, s.p0_pa, round(f, 9), m) for s in experiment_plan() for f, m in s.cases}
+    for c in CONTROLLERS:
+        for scheme in ("continuous", "sampled"):
+            for f in (1.1, 0.9):
+                for mode in ("ideal", "physical"):
+                    assert (c, scheme, 350e3, f, mode) in cases
+        assert {p for (cc, _, p, _, _) in cases if cc == c} == {200e3, 350e3, 400e3}
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    code = main(["paper", "--out", str(out), "--duration", "0.3", "--jobs", "1", "--gamma0", "0", "5"])
+    return code, out
+
+
+def test_results_json_has_one_record_per_run(paper_run):
+    code, out = paper_run
+    assert code == 0
+    doc = json.loads((out / "results.json").read_text())
+    records = doc["records"]
+    assert len(records) == sum(len(s.cases) for s in experiment_plan())
+    for rec in records:
+        assert set(REQUIRED) <= set(rec)
+        assert len(rec["ise_deg2s"]) == 2 and np.shape(rec["min_pressure_pa"]) == (2, 2)
+    physical = [r for r in records if r["actuator_mode"] == "physical"]
+    assert physical and all(np.min(r["min_pressure_pa"]) >= 0.0 and np.min(r["min_force_n"]) >= 0.0 for r in physical)
+    assert doc["paper_table3"]["afftsmc"]["ise_deg2s"] == [10.91, 11.29]
+    assert [row["gamma0"] for row in doc["gamma0_study"]] == [0.0, 5.0, 0.0, 5.0]
+
+
+def test_sampled_batch_equals_single_runs(paper_run):
+    """A batched sampled case gives the ISE of the same case run alone."""
+    _, out = paper_run
+    rec = next(r for r in json.loads((out / "results.json").read_text())["records"]
+               if r["scheme"] == "sampled" and r["actuator_mode"] == "physical" and r["mass_error"] < 0)
+    sc = load_scenario(default_config_path()).replace(
+        duration_s=0.3, kind=rec["controller"], mass_factor=1.0 + rec["mass_error"], actuator_mode="physical")
+    res = sc.run()
+    np.testing.assert_allclose(ise_deg2s(res.t, res.error), rec["ise_deg2s"], rtol=1e-12)
+
+
+def test_figures_are_written(paper_run):
+    _, out = paper_run
+    for name in ("p350_angles", "p350_errors", "p350_adaptive_gains", "p350_w_d", "p350_pressures",
+                 "p350_forces", "p200_pressures_joint1", "p400_forces"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_lumped_disturbance_vanishes_for_a_perfect_model():
+    """w_d of eq (42) is exactly the disturbance the nominal model does not know: zero here."""
+    sc = load_scenario(default_config_path()).replace(duration_s=0.2, mass_factor=1.0)
+    sc = sc.replace(disturbance=type(sc.disturbance)(amplitude=[0.0, 0.0]))
+    res = sc.run()
+    w = lumped_disturbance(sc, 1.0, "ideal", res)
+    assert np.max(np.abs(w)) < 1e-9
+
+
+def test_invalid_config_exits_2(tmp_path, capsys):
+    import yaml
+
+    cfg = yaml.safe_load(default_config_path().read_text())
+    cfg["controller"]["gains"]["k1"] = 0.5
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    assert main(["paper", "--config", str(bad), "--out", str(tmp_path)]) == 2
+    assert "gains.k1" in capsys.readouterr().err
