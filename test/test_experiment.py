@@ -16,7 +16,7 @@ REQUIRED = ("controller", "mass_error", "p0_pa", "actuator_mode", "scheme", "rat
 
 
 def test_plan_covers_section_5():
-    cases = {(s.controller, s.scheme, s.p0_pa, round(f, 9), m) for s in experiment_plan() for f, m in s.cases}
+    cases = {(s.controller, s.scheme, p0, round(f, 9), m) for s in experiment_plan() for f, m, p0 in s.cases}
     for c in CONTROLLERS:
         for scheme in ("continuous", "sampled"):
             for f in (1.1, 0.9):

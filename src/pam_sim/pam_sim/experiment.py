@@ -8,11 +8,12 @@ run) and PNG figures after Figures 9–16 into ``--out``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
@@ -21,7 +22,7 @@ import numpy as np
 from pam_model.config import default_config_path
 
 from .metrics import ise_deg2s, run_metrics
-from .plant import Actuators
+from .plant import Plant
 from .scenario import Scenario, load_scenario
 from .simulate import SimResult, simulate
 
@@ -35,21 +36,22 @@ CONTROLLERS = ("afftsmc", "abftsmc")
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One case of the experiment; sampled cases that differ only in plant run as one batch."""
+    """One task of the experiment: a single continuous run, or all sampled runs of a controller
+    simulated as one batch (each with its own plant and P0)."""
 
     controller: str
     scheme: str
-    p0_pa: float
-    cases: tuple[tuple[float, str], ...]
-    """(mass_factor, actuator_mode) of each run of the batch."""
+    cases: tuple[tuple[float, str, float], ...]
+    """(mass_factor, actuator_mode, p0_pa) of each run."""
 
 
 def experiment_plan(mass_errors: tuple[float, ...] = (0.1, -0.1), p0_study: tuple[float, ...] = (200e3, 400e3)) -> list[RunSpec]:
-    """The Section 5 cases: main P0 = 350 kPa grid and the P0 study (ideal mode, +mass error)."""
-    grid = tuple((1.0 + m, mode) for m in mass_errors for mode in ("ideal", "physical"))
-    plan = [RunSpec(c, s, 350e3, grid) for c in CONTROLLERS for s in ("continuous", "sampled")]
-    plan += [RunSpec(c, "sampled", p0, ((1.0 + mass_errors[0], "ideal"),)) for c in CONTROLLERS for p0 in p0_study]
-    return plan
+    """The Section 5 cases: the P0 = 350 kPa grid (mass error × actuator mode × scheme) and the
+    P0 study (ideal mode, first mass error, sampled)."""
+    grid = [(1.0 + m, mode, 350e3) for m in mass_errors for mode in ("ideal", "physical")]
+    study = [(1.0 + mass_errors[0], "ideal", p0) for p0 in p0_study]
+    plan = [RunSpec(c, "continuous", (case,)) for c in CONTROLLERS for case in grid]
+    return plan + [RunSpec(c, "sampled", tuple(grid + study)) for c in CONTROLLERS]
 
 
 def lumped_disturbance(scenario: Scenario, plant_factor: float, mode: str, result: SimResult) -> np.ndarray:
@@ -62,27 +64,34 @@ def lumped_disturbance(scenario: Scenario, plant_factor: float, mode: str, resul
     return qdd - drift - np.einsum("kij,kj->ki", gain, result.dp)
 
 
+def _simulate_cases(base: Scenario, cases: tuple[tuple[float, str, float], ...]) -> list[SimResult]:
+    """Every case of a sampled spec in one batch (per-run mass factor, actuator mode and P0)."""
+    factors = np.array([f for f, _, _ in cases])
+    p0 = np.array([np.full((base.dof, 2), p) for _, _, p in cases])
+    acts = [dataclasses.replace(base.actuators, mode=m) for _, m, _ in cases]
+    plant = Plant(base.control.manipulator, acts, base.disturbance, factors)
+    control = dataclasses.replace(base.control, p0=p0)
+    q0 = np.tile(base.q0, (len(cases), 1))
+    batch = simulate(plant, control.build(), base.reference, q0, base.qd0, base.settings, base.control.limits)
+    return [batch.select(i) for i in range(len(cases))]
+
+
 def execute(spec: RunSpec, scenario: Scenario) -> list[tuple[dict[str, Any], SimResult]]:
-    """Run one spec (a batch when it has several cases); returns (record, signals) per case."""
-    factors = np.array([f for f, _ in spec.cases])
-    modes = [m for _, m in spec.cases]
-    base = scenario.replace(kind=spec.controller, scheme=spec.scheme, p0=spec.p0_pa)
+    """Run one spec; returns (record, signals) per case."""
+    base = scenario.replace(kind=spec.controller, scheme=spec.scheme)
     start = time.perf_counter()
-    if len(spec.cases) > 1 and spec.scheme == "sampled":
-        plant = base.replace(mass_factor=factors).build_plant()
-        plant = type(plant)(base.control.manipulator, [Actuators(m, base.actuators.p_max, base.actuators.lag_s) for m in modes], base.disturbance, factors)
-        batch = simulate(plant, base.build_controller(), base.reference, np.tile(base.q0, (len(factors), 1)), base.qd0, base.settings, base.control.limits)
-        results = [batch.select(i) for i in range(len(factors))]
+    if spec.scheme == "sampled":
+        results = _simulate_cases(base, spec.cases)
     else:
-        results = [base.replace(mass_factor=f, actuator_mode=m).run() for f, m in spec.cases]
+        results = [base.replace(mass_factor=f, actuator_mode=m, p0=p).run() for f, m, p in spec.cases]
     wall = (time.perf_counter() - start) / len(spec.cases)
     out = []
-    for (factor, mode), res in zip(spec.cases, results):
-        res.w_d = lumped_disturbance(base, factor, mode, res)
+    for (factor, mode, p0), res in zip(spec.cases, results):
+        res.w_d = lumped_disturbance(base.replace(p0=p0), factor, mode, res)
         record = {
             "controller": spec.controller,
             "mass_error": round(factor - 1.0, 6),
-            "p0_pa": spec.p0_pa,
+            "p0_pa": p0,
             "actuator_mode": mode,
             "scheme": spec.scheme,
             "rate_hz": base.settings.rate_hz,
@@ -187,14 +196,16 @@ def run(args: argparse.Namespace) -> int:
     runs: dict[str, SimResult] = {}
     start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        study = pool.submit(gamma0_sensitivity, scenario, tuple(args.gamma0)) if args.gamma0 else None
         futures = [pool.submit(execute, spec, scenario) for spec in plan]
-        for spec, fut in zip(plan, futures):
+        study = pool.submit(gamma0_sensitivity, scenario, tuple(args.gamma0)) if args.gamma0 else None
+        for fut in as_completed(futures):
             for rec, res in fut.result():
                 records.append(rec)
                 runs[_label(rec)] = res
                 print(f"  [{len(records):2d}/{total}] {_label(rec):52s} ISE {rec['ise_deg2s'][0]:7.2f} / {rec['ise_deg2s'][1]:7.2f}  ({time.perf_counter() - start:5.1f} s)", flush=True)
         gamma0_rows = study.result() if study is not None else []
+    records.sort(key=lambda r: (CONTROLLERS.index(r["controller"]), r["p0_pa"] != 350e3, r["p0_pa"],
+                                -r["mass_error"], r["actuator_mode"], r["scheme"]))
     print_table(records)
     if gamma0_rows:
         print("\nSensitivity to γ(0) (+10 % mass, ideal, sampled): ISE joint 1 / joint 2 [deg²·s]")

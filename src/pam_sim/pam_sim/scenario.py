@@ -33,8 +33,8 @@ SIMULATION_FIELDS = (
     Field("rate_hz", 1000.0, 0.0, 1e6, low_open=True),
     Field("substeps", 1, 1, 1000),
     Field("method", "LSODA", choices=ODE_METHODS),
-    Field("rtol", 1e-8, 0.0, 1e-2, low_open=True),
-    Field("atol", 1e-10, 0.0, 1.0, low_open=True),
+    Field("rtol", 1e-6, 0.0, 1e-2, low_open=True),
+    Field("atol", 1e-8, 0.0, 1.0, low_open=True),
 )
 
 
