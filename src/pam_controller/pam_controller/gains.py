@@ -11,19 +11,19 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from pam_interfaces.params import PARAMETERS
 from pam_model.config import ConfigError, Field, read_section
 
-GAIN_FIELDS = (
-    Field("c1", 20.0, 0.0, None, low_open=True),
-    Field("c2", 1.0, 0.0, None, low_open=True),
-    Field("k1", 1.4, 1.0, None, low_open=True),
-    Field("k2", 0.6, 0.0, 1.0, low_open=True, high_open=True),
-    Field("k", 6.0, 0.0, None, low_open=True),
-    Field("rho", 30.0, 0.0, None, low_open=True),
-    Field("phi_c", 0.01, 0.0, None, low_open=True),
-    Field("gamma0", 0.0, 0.0, None),
-    Field("e_reg", 1e-4, 0.0, 1.0, low_open=True),
-)
+#: The gains that are also node parameters take default and range from the shared schema.
+NODE_GAINS = ("c1", "c2", "k1", "k2", "k", "rho", "phi_c", "gamma0")
+
+
+def _schema_field(name: str) -> Field:
+    spec = PARAMETERS[name]
+    return Field(name, spec.default, spec.min, spec.max, low_open=spec.min_exclusive, high_open=spec.max_exclusive)
+
+
+GAIN_FIELDS = tuple(_schema_field(name) for name in NODE_GAINS) + (Field("e_reg", 1e-4, 0.0, 1.0, low_open=True),)
 _FIELD = {f.key: f for f in GAIN_FIELDS}
 
 
@@ -42,15 +42,15 @@ class Gains:
     e_reg : regularisation ε [rad] of |e|^(k2−1) → (e² + ε²)^((k2−1)/2), > 0.
     """
 
-    c1: Any = 20.0
-    c2: Any = 1.0
-    k1: Any = 1.4
-    k2: Any = 0.6
-    k: Any = 6.0
-    rho: Any = 30.0
-    phi_c: Any = 0.01
-    gamma0: Any = 0.0
-    e_reg: Any = 1e-4
+    c1: Any = _FIELD["c1"].default
+    c2: Any = _FIELD["c2"].default
+    k1: Any = _FIELD["k1"].default
+    k2: Any = _FIELD["k2"].default
+    k: Any = _FIELD["k"].default
+    rho: Any = _FIELD["rho"].default
+    phi_c: Any = _FIELD["phi_c"].default
+    gamma0: Any = _FIELD["gamma0"].default
+    e_reg: Any = _FIELD["e_reg"].default
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -45,10 +45,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .config import controller_config
+from .gains import NODE_GAINS
 from .sliding_mode import ControlOutput, Reference
 from .valves import PressureLimits, muscle_pressures
 
-GAINS: Final = ("c1", "c2", "k1", "k2", "k", "rho", "phi_c", "gamma0")
+GAINS: Final = NODE_GAINS
 LIVE: Final = (*GAINS, "p_min_pa", "p_max_pa")
 """Parameters that may change while the node runs."""
 CONTROLLER_PARAMETERS: Final = ("joint_names", "controller_type", "p0_pa", "control_rate_hz", *LIVE)
