@@ -10,6 +10,7 @@ is the best of ``--repeat`` timeit repeats, each of enough calls to last ≥ 0.2
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
 import sys
 import timeit
@@ -49,24 +50,29 @@ def main(argv: list[str] | None = None) -> int:
     q = np.array([0.3, -0.2])
     p0 = np.full((2, 2), 3.5e5)
     qs = rng.uniform(-0.5, 0.5, (N, 2))
+    # h_and_nu reuses its last result for bit-identical arguments (pam_model.memo): alternate
+    # two poses so every timed call evaluates afresh
+    poses = itertools.cycle([q, q + 1e-3])
+    batches = itertools.cycle([qs, qs + 1e-3])
 
     cases = [
-        ("Muscle.force", "scalar", lambda: muscle.force(0.8, 3.5e5), 1),
-        ("Muscle.force", f"array {N}", lambda: muscle.force(lam, p), N),
-        ("Muscle.pressure", "scalar", lambda: muscle.pressure(0.8, 20.0), 1),
-        ("Muscle.pressure", f"array {N}", lambda: muscle.pressure(lam, f), N),
-        ("Muscle.force strict", "scalar", lambda: muscle.force(0.8, 3.5e5, strict=True), 1),
-        ("PamManipulator.h_and_nu", "one q (2-link)", lambda: man.h_and_nu(q, p0), 1),
-        ("PamManipulator.h_and_nu", f"batch {N} q", lambda: man.h_and_nu(qs, p0), N),
+        ("Muscle.force", "scalar", "force_scalar", lambda: muscle.force(0.8, 3.5e5), 1),
+        ("Muscle.force", f"array {N}", "force_array", lambda: muscle.force(lam, p), N),
+        ("Muscle.pressure", "scalar", "pressure_scalar", lambda: muscle.pressure(0.8, 20.0), 1),
+        ("Muscle.pressure", f"array {N}", "pressure_array", lambda: muscle.pressure(lam, f), N),
+        ("Muscle.force strict", "scalar", "force_strict_scalar", lambda: muscle.force(0.8, 3.5e5, strict=True), 1),
+        ("PamManipulator.h_and_nu", "one q (2-link)", "h_and_nu_one_q", lambda: man.h_and_nu(next(poses), p0), 1),
+        ("PamManipulator.h_and_nu", f"batch {N} q", "h_and_nu_batch", lambda: man.h_and_nu(next(batches), p0), N),
     ]
     print(f"pam_model benchmark — Python {platform.python_version()}, numpy {np.__version__}, "
           f"best of {args.repeat}")
     print(f"{'call':<26} {'input':<16} {'µs/call':>12} {'µs/element':>12}")
     print("-" * 69)
-    for name, shape, fn, elements in cases:
+    for name, shape, key, fn, elements in cases:
         us = best_us(fn, args.repeat)
         per = f"{us / elements:12.4f}" if elements > 1 else f"{'':>12}"
         print(f"{name:<26} {shape:<16} {us:12.2f} {per}")
+        print(f"BENCH model.{key} {us:.6g} us/call")
     return 0
 
 

@@ -18,6 +18,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from pam_controller.sliding_mode import CHATTER_LOOP_GAIN  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -198,7 +199,19 @@ def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s)
 # ---------------------------------------------------------------------------- tests
 @pytest.mark.slow
 def test_lockstep_paper_scenario_reproduces_the_offline_ise(graph, probe):
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS)
     assert_lockstep_matches_offline(graph, probe, PAPER, LOCKSTEP_DURATION_S, timeout_s=240.0)
+    # the controller reports the discrete loop gain T_s(k + γ/φ_c) and flags chatter risk
+    reports = [{kv.key: kv.value for kv in s.values} for _, a in diagnostics for s in a.status
+               if s.name.endswith(": controller")]
+    reports = [r for r in reports if "chatter_risk" in r]
+    assert reports, "no controller diagnostics with the loop gain"
+    for r in reports:
+        gains = [float(v) for k, v in r.items() if k.startswith("loop_gain[")]
+        assert len(gains) == 2
+        assert (r["chatter_risk"] == "true") == (max(gains) > CHATTER_LOOP_GAIN)
+    # at 1 kHz the loop gain passes 1 once γ > φ_c (1/T_s − k) ≈ 10 rad/s², which γ2 reaches
+    assert any(r["chatter_risk"] == "true" for r in reports)
 
 
 @pytest.mark.slow

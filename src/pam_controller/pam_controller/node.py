@@ -46,7 +46,7 @@ from rclpy.node import Node
 
 from .config import controller_config
 from .gains import NODE_GAINS
-from .sliding_mode import ControlOutput, Reference
+from .sliding_mode import CHATTER_LOOP_GAIN, ControlOutput, Reference
 from .valves import PressureLimits, muscle_pressures
 
 GAINS: Final = NODE_GAINS
@@ -256,13 +256,22 @@ class ControllerNode(Node):
         end = self._buffer.end_s
         if end is not None and self._last_stamp is not None:
             values["lookahead_s"] = end - self._last_stamp
+        chatter = False
         if self._last_out is not None:
             for key, arr in (("e_rad", self._last_out.error), ("s_rad_s", self._last_out.surface),
-                             ("gamma_rad_s2", self._last_out.gamma)):
+                             ("gamma_rad_s2", self._last_out.gamma), ("loop_gain", self._last_out.loop_gain)):
                 for name, v in zip(self._names, np.ravel(arr)):
                     values[f"{key}[{name}]"] = float(v)
-        level = Level.WARN if (self._hold is not None or self._count["overruns"]) else Level.OK
-        message = "holding position (no desired sample)" if self._hold is not None else f"tracking ({self._coverage.value})"
+            chatter = bool(np.any(self._last_out.chatter_risk))
+            values["chatter_risk"] = chatter
+        level = Level.WARN if (self._hold is not None or self._count["overruns"] or chatter) else Level.OK
+        if self._hold is not None:
+            message = "holding position (no desired sample)"
+        elif chatter:
+            message = (f"tracking ({self._coverage.value}); chatter risk: T_s·(k + γ/φ_c) > "
+                       f"{CHATTER_LOOP_GAIN:g}, raise the rate or φ_c")
+        else:
+            message = f"tracking ({self._coverage.value})"
         self._pub_diag.publish(make_array(
             [make_status(f"{self.get_name()}: controller", level, message, values)],
             self.get_clock().now().to_msg()))
