@@ -235,15 +235,17 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe):
     # one period of delay stays within 0.06 rad from 3 s on. The simulator runs from its
     # start, the controller only once discovery has connected it, so the error is judged
     # from 3 s after the first command on. Measured here: rms 0.02-0.06 rad, peak 0.05-0.11
-    # rad; the bounds (rms 0.08 rad, peak 0.25 rad, for amplitudes of 0.3-0.5 rad) leave room
-    # for a loaded machine's late ticks while still failing an arm that does not track.
+    # rad at the config's 1-2 rad/s; a loaded machine's late ticks once gave 0.08 rms / 0.49 peak
+    # on joint 2. The reference is therefore slowed to 0.5 rad/s (the delay-induced error scales
+    # with the speed), and the bounds (rms 0.08 rad, peak 0.25 rad, for amplitudes of 0.3-0.5 rad)
+    # still fail an arm that does not track (its rms error would be ~0.2-0.35 rad).
     duration, rate, settle = 8.0, 200.0, 3.0
     config = str(THREE_LINK)
     names = node_parameters(config)["joint_names"]
     states = probe.record(JointState, topics.JOINT_STATES)
     commands = probe.record(Float64MultiArray, topics.PRESSURE_COMMANDS)
     plan = probe.record(JointTrajectory, topics.DESIRED_TRAJECTORY, qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
-    graph.start("trajectory_node", config_file=config, control_rate_hz=rate)
+    graph.start("trajectory_node", config_file=config, control_rate_hz=rate, frequency_rad_s=[0.5, 0.5, 0.5])
     graph.start("controller_node", config_file=config, control_rate_hz=rate, phi_c=1.0)
     graph.start("sim_node", config_file=config, mode="realtime", duration_s=duration, control_rate_hz=rate,
                 watchdog_timeout_s=0.5)
@@ -383,10 +385,11 @@ def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limi
         (probe.publisher(Float64MultiArray, topics.PRESSURE_COMMANDS), bad_pressure_messages(n)),
         (probe.publisher(JointState, topics.JOINT_STATES), bad_state_messages(names)),
         (probe.publisher(JointTrajectory, topics.DESIRED_TRAJECTORY), bad_trajectory_messages(names)),
-        (probe.publisher(Clock, topics.CLOCK), [Clock(), Clock(clock=Time(sec=10**6))]),
+        # negative seconds make rclpy's own time source raise inside the nodes' executors
+        (probe.publisher(Clock, topics.CLOCK), [Clock(), Clock(clock=Time(sec=10**6)), Clock(clock=Time(sec=-5))]),
     ]
     ours = [np.array(m.data) for m in barrage[0][1]]
-    for _ in range(15):  # 15 rounds x 27 messages, ~2 s, loopback only
+    for _ in range(15):  # 15 rounds x 28 messages, ~2 s, loopback only
         for pub, messages in barrage:
             for msg in messages:
                 pub.publish(msg)

@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Final, Protocol
 
 from pam_interfaces import topics
-from pam_interfaces.command_guard import CommandGuard, Decision
+from pam_interfaces.command_guard import CommandGuard, Decision, RateLimiter
 from pam_interfaces.layout import MessageError, unpack_pressures
 from pam_interfaces.params import (
     ParameterError,
@@ -379,9 +379,20 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
             return EXIT_INVALID
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        errors = RateLimiter(1.0)
         try:
             while rclpy.ok() and not node.finished:
-                executor.spin_once(timeout_sec=_SLEEP_POLL_S)
+                try:
+                    executor.spin_once(timeout_sec=_SLEEP_POLL_S)
+                except (KeyboardInterrupt, ExternalShutdownException):
+                    raise
+                except Exception as exc:  # noqa: BLE001 - a callback raised (e.g. rclpy's own
+                    # time source on a /clock message with negative seconds): one bad message
+                    # must not kill the node; its timers (watchdog) keep running
+                    allowed, suppressed = errors.check(time.monotonic())
+                    if allowed:
+                        extra = f" ({suppressed} more suppressed)" if suppressed else ""
+                        node.get_logger().error(f"callback failed, message dropped: {type(exc).__name__}: {exc}{extra}")
             if node.finished:  # let the last messages reach their readers
                 end = time.monotonic() + _LINGER_S
                 while rclpy.ok() and time.monotonic() < end:
