@@ -6,7 +6,10 @@
   <maintainer email="pam_arm@example.com">pam_arm developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>pam_model</exec_depend>  <!-- node_support loads config files with pam_model.config -->
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
@@ -16,6 +19,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -11,6 +11,17 @@
   <exec_depend>pam_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- pam-arm record/report use the pure-Python `rosbags` library (pip install rosbags); it has
+       no rosdep key, so it is not declared here -->
 
   <test_depend>python3-pytest</test_depend>
 
