@@ -24,6 +24,7 @@ controller:
   p0_pa: 350000.0            # P0 of eq (31), every muscle; or [[P0_R1, P0_L1], [P0_R2, P0_L2]]
   p_min_pa: null             # command limits; null = none (the paper's ideal reproduction)
   p_max_pa: null
+  abftsmc_virtual: linear    # ABFTSMC virtual control: linear (c1 e) | terminal (c1|e|^k1 sign e)
   gains:                     # Section 5 ("tuned by trial and error")
     c1: 20.0
     c2: 1.0

@@ -11,7 +11,7 @@ from pam_controller import CONTROLLERS, Gains, NominalModel, PressureLimits, Ref
 from pam_controller.config import controller_config, read_p0
 from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
 from pam_model import PamManipulator, load_config
-from pam_model.config import ConfigError
+from pam_model.config import ConfigError, default_config_path
 from pam_sim.plant import Plant
 
 FAST = settings(max_examples=40, deadline=None)
@@ -84,6 +84,31 @@ def test_law_imposes_its_reaching_dynamics(model, kind, qref, e, ed, qdd_ref, ga
     scale = 1.0 + np.abs(out.surface).max() * g.k + gamma + np.abs(ed).max() * np.abs(ds_de).max()
     assert s_rate == pytest.approx(expected, abs=1e-7 * scale)
     assert out.error == pytest.approx(e, abs=1e-15)
+
+
+@FAST
+@given(qref=angles(0.6), e=errors(), ed=angles(2.0), gamma=st.floats(0.0, 30.0))
+def test_terminal_abftsmc_is_afftsmc_plus_the_backstepping_term(model, qref, e, ed, gamma):
+    # same surface as AFFTSMC; the asked acceleration differs exactly by the −e of backstepping
+    ref = Reference(qref, np.array([0.5, -0.2]), np.array([1.0, -2.0]))
+    af = make_controller("afftsmc", model)
+    ab = make_controller("abftsmc", model, virtual="terminal")
+    s_af, s_ab = af.surface(e, ed), ab.surface(e, ed)
+    assert np.array_equal(s_af, s_ab)
+    g = np.full(2, gamma)
+    diff = ab.acceleration(e, ed, s_ab, ref, g) - af.acceleration(e, ed, s_af, ref, g)
+    assert diff == pytest.approx(-e, abs=1e-12)
+
+
+def test_abftsmc_virtual_form_is_validated_and_read_from_config():
+    with pytest.raises(ValueError, match="virtual control must be one of"):
+        make_controller("abftsmc", NominalModel(PamManipulator.paper(), P0), virtual="cubic")
+    cfg = load_config(default_config_path())
+    cfg["controller"] = {**cfg["controller"], "type": "abftsmc", "abftsmc_virtual": "terminal"}
+    assert controller_config(cfg).build().virtual == "terminal"
+    cfg["controller"]["abftsmc_virtual"] = "cubic"
+    with pytest.raises(ConfigError, match="controller.abftsmc_virtual"):
+        controller_config(cfg)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -1,4 +1,6 @@
 """pam_controller: AFFTSMC and ABFTSMC control laws for PAM arms (no ROS in the laws)."""
+from typing import Any
+
 from .abftsmc import ABFTSMC
 from .afftsmc import AFFTSMC
 from .gains import Gains
@@ -9,12 +11,12 @@ from .valves import PressureCommand, PressureLimits, muscle_pressures
 CONTROLLERS = {cls.name: cls for cls in (AFFTSMC, ABFTSMC)}
 
 
-def make_controller(name: str, model: NominalModel, gains: Gains | None = None) -> SlidingModeController:
-    """Controller by name ('afftsmc' | 'abftsmc'); ValueError lists the known names."""
-    try:
-        return CONTROLLERS[name](model, gains)
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}") from None
+def make_controller(name: str, model: NominalModel, gains: Gains | None = None, **options: Any) -> SlidingModeController:
+    """Controller by name ('afftsmc' | 'abftsmc') with law-specific ``options`` (ABFTSMC: ``virtual``);
+    ValueError lists the known names."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[name](model, gains, **options)
 
 
 __all__ = [

@@ -9,14 +9,21 @@ is a reconstruction from the standard backstepping design with the paper's share
     u = B_u⁻¹ [−F + q̈_d − c1 ė − c2 k2|e|^(k2−1) ė − e − k s − γ̂ tanh(s/φ_c)],   γ̂̇ = ρ|s|
 
 The −e term cancels the cross term of V = ½eᵀe + ½sᵀs (+ adaptation) in the backstepping step.
+
+``virtual='terminal'`` (config key ``controller.abftsmc_virtual``) replaces c1 e by the
+fixed-time term c1|e|^k1 sign(e) (and c1 ė by c1 k1|e|^(k1−1) ė), i.e. AFFTSMC's surface inside
+the backstepping design, for readers whose reference [30] uses that form.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from pam_model.geometry import FloatArray
 
+from .gains import Gains
+from .nominal import NominalModel
 from .sliding_mode import Reference, SlidingModeController
+
+
+VIRTUAL_FORMS = ("linear", "terminal")
 
 
 class ABFTSMC(SlidingModeController):
@@ -24,14 +31,27 @@ class ABFTSMC(SlidingModeController):
 
     name = "abftsmc"
 
+    def __init__(self, model: NominalModel, gains: Gains | None = None, virtual: str = "linear") -> None:
+        if virtual not in VIRTUAL_FORMS:
+            raise ValueError(f"abftsmc virtual control must be one of {VIRTUAL_FORMS}, got {virtual!r}")
+        super().__init__(model, gains)
+        self.virtual = virtual
+
+    def _c1_terms(self, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(c1 e, c1) or, for the terminal form, (c1|e|^k1 sign e, c1 k1|e|^(k1−1))."""
+        if self.virtual == "terminal":
+            return self._fast_terms(e)
+        return self.gains.c1 * e, self.gains.c1
+
     def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
-        """s = ė + c1 e + c2|e|^k2 sign e [rad/s]."""
-        g = self.gains
+        """s = ė + c1 e + c2|e|^k2 sign e [rad/s] (terminal form: c1|e|^k1 sign e)."""
+        linear, _ = self._c1_terms(e)
         power, _ = self._power_terms(e)
-        return ed + g.c1 * e + g.c2 * power
+        return ed + linear + self.gains.c2 * power
 
     def acceleration(self, e: FloatArray, ed: FloatArray, s: FloatArray, ref: Reference, gamma: FloatArray) -> FloatArray:
         """q̈_d − c1 ė − c2 k2|e|^(k2−1) ė − e − k s − γ̂ tanh(s/φ_c) [rad/s²]."""
         g = self.gains
+        _, c1_slope = self._c1_terms(e)
         _, slope = self._power_terms(e)
-        return ref.qdd - (g.c1 + g.c2 * slope) * ed - e - g.k * s - self._switching(s, gamma)
+        return ref.qdd - (c1_slope + g.c2 * slope) * ed - e - g.k * s - self._switching(s, gamma)

@@ -8,8 +8,6 @@
 """
 from __future__ import annotations
 
-import numpy as np
-
 from pam_model.geometry import FloatArray
 
 from .sliding_mode import Reference, SlidingModeController
@@ -22,13 +20,13 @@ class AFFTSMC(SlidingModeController):
 
     def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
         """s = ė + c1|e|^k1 sign e + c2|e|^k2 sign e [rad/s]."""
-        g = self.gains
+        fast, _ = self._fast_terms(e)
         power, _ = self._power_terms(e)
-        return ed + g.c1 * np.power(np.abs(e), g.k1) * np.sign(e) + g.c2 * power
+        return ed + fast + self.gains.c2 * power
 
     def acceleration(self, e: FloatArray, ed: FloatArray, s: FloatArray, ref: Reference, gamma: FloatArray) -> FloatArray:
         """q̈_d − (c1 k1|e|^(k1−1) + c2 k2|e|^(k2−1)) ė − k s − γ tanh(s/φ_c) [rad/s²]."""
         g = self.gains
+        _, fast_slope = self._fast_terms(e)
         _, slope = self._power_terms(e)
-        damping = g.c1 * g.k1 * np.power(np.abs(e), g.k1 - 1.0) + g.c2 * slope
-        return ref.qdd - damping * ed - g.k * s - self._switching(s, gamma)
+        return ref.qdd - (fast_slope + g.c2 * slope) * ed - g.k * s - self._switching(s, gamma)

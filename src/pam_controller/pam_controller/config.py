@@ -2,7 +2,8 @@
 
 Keys: ``type`` ('afftsmc' | 'abftsmc'), ``p0_pa`` (initial pressure: one number, or one
 [right, left] pair per joint) [Pa gauge], ``p_min_pa``/``p_max_pa`` command limits [Pa gauge]
-(null = none, as in the paper's ideal reproduction) and ``gains`` (see :class:`Gains`).
+(null = none, as in the paper's ideal reproduction), ``gains`` (see :class:`Gains`) and
+``abftsmc_virtual`` ('linear' | 'terminal', see :mod:`pam_controller.abftsmc`).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ CONTROLLER_FIELDS = (
     Field("type", "afftsmc", choices=("afftsmc", "abftsmc")),
     Field("p_min_pa", None, -1e7, 1e7),
     Field("p_max_pa", None, 0.0, 1e7, low_open=True),
+    Field("abftsmc_virtual", "linear", choices=("linear", "terminal")),
 )
 
 
@@ -35,12 +37,15 @@ class ControllerConfig:
     manipulator: PamManipulator
     p0: np.ndarray
     limits: PressureLimits
+    abftsmc_virtual: str = "linear"
+    """ABFTSMC virtual control: 'linear' (c1 e, the reconstruction) or 'terminal' (c1|e|^k1 sign e)."""
 
     def build(self) -> SlidingModeController:
         """A fresh controller (γ = γ0) of this configuration."""
         from . import make_controller
 
-        return make_controller(self.kind, NominalModel(self.manipulator, self.p0), self.gains)
+        options = {"virtual": self.abftsmc_virtual} if self.kind == "abftsmc" else {}
+        return make_controller(self.kind, NominalModel(self.manipulator, self.p0), self.gains, **options)
 
 
 def read_p0(value: Any, n: int, where: str) -> np.ndarray:
@@ -68,4 +73,4 @@ def controller_config(cfg: Mapping[str, Any]) -> ControllerConfig:
     except ValueError as exc:
         raise ConfigError(str(exc) if isinstance(exc, ConfigError) else f"controller: {exc}") from None
     p0 = read_p0(p0_value, manipulator.dof, "controller.p0_pa")
-    return ControllerConfig(values["type"], gains, manipulator, p0, limits)
+    return ControllerConfig(values["type"], gains, manipulator, p0, limits, values["abftsmc_virtual"])

@@ -78,6 +78,12 @@ class SlidingModeController(ABC):
         self.gains = gains
 
     # -- the law ------------------------------------------------------------------------
+    def _fast_terms(self, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(c1|e|^k1 sign e, c1 k1 |e|^(k1−1)): the fixed-time term of the surface and its slope."""
+        g = self.gains
+        abs_e = np.abs(e)
+        return g.c1 * np.power(abs_e, g.k1) * np.sign(e), g.c1 * g.k1 * np.power(abs_e, g.k1 - 1.0)
+
     def _power_terms(self, e: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(|e|^k2 sign e, regularised k2 |e|^(k2−1)) for the terminal term of the surface."""
         g = self.gains
