@@ -10,7 +10,7 @@ muscle:                      # Table 1 (every muscle of the arm)
   force_model: neo_hookean   # or gaylord (ideal braid, no rubber)
 
 arm:                         # Table 2 (nominal values; "200 g" for L is read as 0.2 m)
-  gravity_mps2: 9.81         # q measured from the downward vertical, G = +g ξ(q)
+  gravity_mps2: 9.81         # > 0: q from the downward vertical, G = +g ξ(q) (paper); < 0: from the upward vertical
   links:
     - {length_m: 0.2, mass_kg: 0.3}   # inertia_kgm2 defaults to m L²/2, com_m to L/2
     - {length_m: 0.2, mass_kg: 0.3}

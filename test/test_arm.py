@@ -258,3 +258,17 @@ def test_batched_evaluation_matches_single():
         assert np.allclose(m[i], arm.mass_matrix(q[i]), rtol=1e-15)
         assert np.allclose(c[i], arm.coriolis(q[i], qd[i]), rtol=1e-14)
         assert np.allclose(g[i], arm.gravity_torque(q[i]), rtol=1e-15)
+
+
+def test_negative_gravity_measures_q_from_the_upward_vertical():
+    """gravity < 0 is the other sign convention: the upright pose q = 0 is then the stable one."""
+    down, up = PlanarArm.paper(), PlanarArm(PlanarArm.paper().links, -9.81)
+    q = np.array([0.3, -0.4])
+    np.testing.assert_allclose(up.gravity_torque(q), -down.gravity_torque(q), rtol=1e-15)
+    h = 1e-6  # gravity stiffness dG/dq at q = 0: positive definite when hanging, negative upright
+
+    def stiffness(arm):
+        k = np.array([(arm.gravity_torque(h * e) - arm.gravity_torque(-h * e)) / (2 * h) for e in np.eye(2)])
+        return np.linalg.eigvalsh(0.5 * (k + k.T))
+
+    assert np.all(stiffness(down) > 0) and np.all(stiffness(up) < 0)

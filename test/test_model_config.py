@@ -119,7 +119,7 @@ BAD = {
     "string for link mass": (_set(("arm", "links", 0, "mass_kg"), "0.3"),
                              r"^arm\.links\[0\]\.mass_kg: expected a number in \(0, 1000\], got '0\.3'"),
     "bool for number": (_set(("joints", 0, "spool_radius_m"), True), r"^joints\[0\]\.spool_radius_m: expected a number"),
-    "nan": (_set(("arm", "gravity_mps2"), float("nan")), r"^arm\.gravity_mps2: nan is outside the allowed range \[0, 100\]"),
+    "nan": (_set(("arm", "gravity_mps2"), float("nan")), r"^arm\.gravity_mps2: nan is outside the allowed range \[-100, 100\]"),
     "pre-contraction too long": (_set(("joints", 0, "pre_contraction_m"), 0.2),
                                  r"^joints\[0\]: joint parameter pre_contraction must lie in \[0, muscle length\) m"),
     "bad per-joint muscle": (_set(("joints", 1, "muscle_left"), {"length_m": -1}),

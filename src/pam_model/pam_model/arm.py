@@ -49,7 +49,11 @@ class Link:
 
 @dataclass(frozen=True)
 class PlanarArm:
-    """Serial planar arm of ``links`` under gravity ``gravity`` [m/s²] along the downward vertical."""
+    """Serial planar arm of ``links`` under gravity ``gravity`` [m/s²].
+
+    ``gravity`` > 0: joint angles from the downward vertical (hanging pose q = 0 stable, the
+    paper's convention); ``gravity`` < 0: from the upward vertical (upright pose q = 0).
+    """
 
     links: Sequence[Link] = field(default_factory=lambda: (Link(), Link()))
     gravity: float = 9.81

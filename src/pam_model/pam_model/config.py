@@ -118,7 +118,9 @@ LINK_FIELDS = (
     Field("inertia_kgm2", None, 0.0, 1e3),
     Field("com_m", None, 0.0, 10.0),
 )
-ARM_FIELDS = (Field("gravity_mps2", 9.81, 0.0, 100.0),)
+#: gravity_mps2 carries the gravity-sign convention: > 0 means q is measured from the downward
+#: vertical (G = +g ξ(q), the paper's eq 56); < 0 means from the upward vertical (G = −|g| ξ(q)).
+ARM_FIELDS = (Field("gravity_mps2", 9.81, -100.0, 100.0),)
 JOINT_FIELDS = (
     Field("spool_radius_m", 0.015, 0.0, 1.0, low_open=True),
     Field("pre_contraction_m", None, 0.0, 10.0),
