@@ -20,7 +20,7 @@ from pam_model.geometry import FloatArray
 
 from .gains import Gains
 from .nominal import NominalModel
-from .sliding_mode import Reference, SlidingModeController
+from .sliding_mode import SlidingModeController
 
 
 VIRTUAL_FORMS = ("linear", "terminal")
@@ -30,6 +30,7 @@ class ABFTSMC(SlidingModeController):
     """The comparison controller (reconstruction, see module docstring)."""
 
     name = "abftsmc"
+    backstepping = True
 
     def __init__(self, model: NominalModel, gains: Gains | None = None, virtual: str = "linear") -> None:
         if virtual not in VIRTUAL_FORMS:
@@ -42,16 +43,3 @@ class ABFTSMC(SlidingModeController):
         if self.virtual == "terminal":
             return self._fast_terms(e)
         return self.gains.c1 * e, self.gains.c1
-
-    def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
-        """s = ė + c1 e + c2|e|^k2 sign e [rad/s] (terminal form: c1|e|^k1 sign e)."""
-        linear, _ = self._c1_terms(e)
-        power, _ = self._power_terms(e)
-        return ed + linear + self.gains.c2 * power
-
-    def acceleration(self, e: FloatArray, ed: FloatArray, s: FloatArray, ref: Reference, gamma: FloatArray) -> FloatArray:
-        """q̈_d − c1 ė − c2 k2|e|^(k2−1) ė − e − k s − γ̂ tanh(s/φ_c) [rad/s²]."""
-        g = self.gains
-        _, c1_slope = self._c1_terms(e)
-        _, slope = self._power_terms(e)
-        return ref.qdd - (c1_slope + g.c2 * slope) * ed - e - g.k * s - self._switching(s, gamma)

@@ -97,12 +97,28 @@ class SlidingModeController(ABC):
         return gamma * np.tanh(s / self.gains.phi_c)
 
     @abstractmethod
-    def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
-        """Sliding variable s(e, ė) [rad/s]."""
+    def _c1_terms(self, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(c1 term of the surface, its slope d/de) — the one place the laws differ in s."""
 
-    @abstractmethod
+    #: Whether the asked acceleration carries the backstepping −e (cancels the cross term of
+    #: V = ½eᵀe + ½sᵀs); AFFTSMC has none.
+    backstepping: bool = False
+
+    def surface(self, e: FloatArray, ed: FloatArray) -> FloatArray:
+        """Sliding variable s = ė + (c1 term)(e) + c2|e|^k2 sign e [rad/s]."""
+        first, _ = self._c1_terms(e)
+        power, _ = self._power_terms(e)
+        return ed + first + self.gains.c2 * power
+
     def acceleration(self, e: FloatArray, ed: FloatArray, s: FloatArray, ref: Reference, gamma: FloatArray) -> FloatArray:
-        """Joint acceleration the law asks of the nominal model [rad/s²]."""
+        """q̈_d − (ds/de) ė [− e] − k s − γ tanh(s/φ_c) [rad/s²]: the nominal model's asked q̈."""
+        g = self.gains
+        _, first_slope = self._c1_terms(e)
+        _, slope = self._power_terms(e)
+        accel = ref.qdd - (first_slope + g.c2 * slope) * ed
+        if self.backstepping:
+            accel = accel - e
+        return accel - g.k * s - self._switching(s, gamma)
 
     def control(self, q: ArrayLike, qd: ArrayLike, ref: Reference, gamma: ArrayLike, dt: float = 0.0) -> ControlOutput:
         """ΔP for measured q [rad], q̇ [rad/s], reference ``ref`` and adaptive gain γ (no state change)."""
