@@ -57,6 +57,26 @@ def test_a_clock_that_jumps_back_resets_the_controller_with_a_warning_and_it_ans
         node.destroy_node()
 
 
+def test_the_controller_reports_on_diagnostics_before_its_first_state(context):
+    # a controller started before its simulator (or a valve rig) must say it is waiting, not
+    # fail in its diagnostics callback (it did: the chatter flag read the absent last output)
+    node = ControllerNode(context=context, parameter_overrides=overrides(trajectory_wait_s=0.0))
+    reports = []
+    node._pub_diag.publish = reports.append
+    try:
+        node._on_diagnostics()
+        (status,) = reports[-1].status
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == DiagnosticStatus.OK and values["states"] == "0" and "chatter_risk" not in values
+        node._pub.publish = lambda _msg: None
+        node._on_state(pack_joint_state(node._names, [0.1, 0.2], [0.0, 0.0], None, 1.0))
+        node._on_diagnostics()
+        values = {kv.key: kv.value for kv in reports[-1].status[0].values}
+        assert values["states"] == "1" and values["chatter_risk"] in ("true", "false")
+    finally:
+        node.destroy_node()
+
+
 # ---------------------------------------------------------------- item 6: two commanders
 class RecordingBackend(MockBackend):
     """Mock valves that remember every setpoint written."""

@@ -286,10 +286,10 @@ class ControllerNode(Node):
                              ("gamma_rad_s2", self._last_out.gamma), ("loop_gain", self._last_out.loop_gain)):
                 for name, v in zip(self._names, np.ravel(arr)):
                     values[f"{key}[{name}]"] = float(v)
-        for name, count in zip(self._names, self._saturated):
-            values[f"saturated_steps[{name}]"] = int(count)
             chatter = bool(np.any(self._last_out.chatter_risk))
             values["chatter_risk"] = chatter
+        for name, count in zip(self._names, self._saturated):
+            values[f"saturated_steps[{name}]"] = int(count)
         level = Level.WARN if (self._hold is not None or self._count["overruns"] or chatter) else Level.OK
         if self._hold is not None:
             message = "holding position (no desired sample)"
