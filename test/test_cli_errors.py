@@ -16,7 +16,10 @@ PAPER_BAD = [
 
 
 def one_line_refusal(capsys, command):
-    err = capsys.readouterr().err
+    return one_line_refusal_text(capsys.readouterr().err, command)
+
+
+def one_line_refusal_text(err, command):
     assert err.count("\n") == 1 and err.startswith(f"pam-arm {command}: ") and "Traceback" not in err, err
     return err
 
@@ -48,6 +51,99 @@ def test_echo_refuses_an_invalid_topic_name(capsys):
 def test_a_long_bad_value_is_echoed_as_an_excerpt(tmp_path, capsys):
     assert cli.main(["echo", "x!" * 50_000]) == 2
     assert len(one_line_refusal(capsys, "echo")) < 300
+
+
+NUMBERS_BAD = [["--duration", v] for v in ("-1", "nan", "inf", "0")] + [["--rate", v] for v in ("-5", "nan", "inf")]
+DRAWS_BAD = [
+    ["--seed", "-1"], ["--mass-error", "-0.1"], ["--mass-error", "1"], ["--mass-error", "nan"],
+    ["--disturbance-scale", "2", "1"], ["--disturbance-scale", "-1", "1"], ["--disturbance-scale", "0", "inf"],
+    ["--disturbance-scale", "nan", "1"], ["--workers", "0"], ["--dask", "bogus"], ["--dask", "local:0"],
+]
+TUNE_BAD = NUMBERS_BAD + DRAWS_BAD + [
+    ["--draws", "0"], ["--popsize", "0"], ["--maxiter", "-1"], ["--joint-weights", "1", "nan"],
+    ["--joint-weights", "-1", "1"], ["--energy-weight", "-1"], ["--energy-weight", "inf"],
+]
+ROBUSTNESS_BAD = NUMBERS_BAD + DRAWS_BAD + [["--runs", "0"], ["--runs", "-3"], ["--shard", "0/2"]]
+DEMO_BAD = [["--duration", v] for v in ("-1", "nan", "inf", "0")]
+
+
+def _no_work(monkeypatch, *targets):
+    """Make each ``(module, name)`` fail the test if called: the command's first step of work."""
+    def started(*args, **kwargs):
+        raise AssertionError("work started before the arguments were refused")
+
+    for module, name in targets:
+        monkeypatch.setattr(module, name, started)
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    from pam_sim.graph import demo
+    from pam_sim.studies import robustness, tune
+
+    _no_work(monkeypatch, (tune, "load_valid_config"), (robustness, "load_scenario"), (robustness, "merge"),
+             (demo, "run_case"))
+
+
+BAD_VALUES = ([("tune", b) for b in TUNE_BAD] + [("robustness", b) for b in ROBUSTNESS_BAD]
+              + [("demo", b) for b in DEMO_BAD])
+
+
+@pytest.mark.parametrize(("command", "bad"), BAD_VALUES, ids=lambda v: " ".join(v) if isinstance(v, list) else v)
+def test_studies_and_demo_refuse_bad_values_before_any_work(tmp_path, capsys, no_work, command, bad):
+    out = tmp_path / "o"
+    assert cli.main([command, "--out", str(out / "t.yaml" if command == "tune" else out), *bad]) == 2
+    err = capsys.readouterr()
+    assert err.out == "" and bad[0] in one_line_refusal_text(err.err, command)
+    assert not out.exists()  # not even the output's directory
+
+
+@pytest.mark.parametrize("command", ["tune", "robustness", "demo"])
+def test_valid_arguments_reach_the_work_the_refusal_tests_guard(tmp_path, no_work, command):
+    """The other side of the tests above: with good arguments the guarded first step is reached."""
+    out = tmp_path / "o"
+    with pytest.raises(AssertionError, match="work started"):
+        cli.main([command, "--out", str(out / "t.yaml" if command == "tune" else out), "--duration", "0.1"])
+
+
+OUTPUTS_BAD = [  # {tmp}: a directory, {file}: an existing file, {config}: the config the command reads
+    ("tune", ["--out", "{tmp}"], "--out", "is a directory"),
+    ("tune", ["--out", "{file}/t.yaml"], "--out", "not a directory"),
+    ("tune", ["--out", "{file}/sub/t.yaml"], "--out", "not writable"),
+    ("tune", ["--config", "{config}", "--out", "{config}"], "--out", "also an input"),
+    ("tune", ["--out", "{tmp}/t.yaml", "--report", "{tmp}"], "--report", "is a directory"),
+    ("tune", ["--out", "{tmp}/t.yaml", "--report", "{tmp}/t.yaml"], "--report", "also an input"),
+    ("robustness", ["--out", "{file}"], "--out", "not a directory"),
+    ("robustness", ["--out", "{file}/sub"], "--out", "not writable"),
+    ("robustness", ["--out", "{tmp}/r", "--save", "{file}/sub/p"], "--save", "not writable"),
+    ("robustness", ["--merge", "{tmp}/none.npz"], "--merge", "not a file"),
+    ("demo", ["--out", "{file}"], "--out", "not a directory"),
+    ("demo", ["--out", "{file}/sub"], "--out", "not writable"),
+]
+
+
+@pytest.mark.parametrize(("command", "argv", "option", "why"), OUTPUTS_BAD,
+                         ids=[f"{c} {' '.join(a)}" for c, a, _, _ in OUTPUTS_BAD])
+def test_outputs_that_cannot_be_written_are_refused_before_any_work(tmp_path, capsys, no_work, command, argv, option,
+                                                                     why):
+    a_file, config = tmp_path / "file", tmp_path / "my.yaml"
+    a_file.write_text("keep me")
+    config.write_text("keep me too")
+    argv = [a.format(tmp=tmp_path, file=a_file, config=config) for a in argv]
+    assert cli.main([command, *argv]) == 2
+    err = capsys.readouterr()
+    text = one_line_refusal_text(err.err, command)
+    assert err.out == "" and option in text and why in text, text
+    assert a_file.read_text() == "keep me" and config.read_text() == "keep me too"
+
+
+@pytest.mark.parametrize("argv", [["tune", "--popsize", "0"], ["robustness", "--mass-error", "nan"],
+                                  ["demo", "--duration", "-1"]], ids=lambda a: a[0])
+def test_the_installed_command_exits_2_with_one_line(tmp_path, argv):
+    proc = subprocess.run([sys.executable, "-m", "pam_sim.cli", *argv, "--out", str(tmp_path / "o.yaml")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert argv[1] in one_line_refusal_text(proc.stderr, argv[0])
 
 
 def _processes_mentioning(text):

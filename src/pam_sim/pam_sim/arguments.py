@@ -10,7 +10,7 @@ import math
 import sys
 import tempfile
 from pathlib import Path
-from typing import Iterable, Optional
+from typing import Iterable, Optional, Sequence
 
 ECHO_CHARS = 60
 """Longest excerpt of a bad value put into an error message [characters]."""
@@ -46,6 +46,20 @@ def at_least(option: str, value: Optional[int], minimum: int = 1) -> None:
         raise ArgumentProblem(f"{option} must be ≥ {minimum}, got {excerpt(value)}")
 
 
+def within(option: str, value: float, low: float, high: float) -> None:
+    """``value`` must be finite with ``low`` ≤ value < ``high``."""
+    if not (math.isfinite(value) and low <= value < high):
+        raise ArgumentProblem(f"{option} must be a finite number in [{low:g}, {high:g}), got {excerpt(value)}")
+
+
+def ordered_pair(option: str, pair: Sequence[float], minimum: float = -math.inf) -> None:
+    """A ``LOW HIGH`` pair: both finite and ≥ ``minimum``, and LOW ≤ HIGH."""
+    finite(option, pair, minimum)
+    low, high = pair
+    if low > high:
+        raise ArgumentProblem(f"{option} needs LOW ≤ HIGH, got {excerpt(low)} > {excerpt(high)}")
+
+
 def output_directory(option: str, path: Path) -> None:
     """``path`` must be a directory this process can write in; it is created if missing.
 
@@ -60,6 +74,25 @@ def output_directory(option: str, path: Path) -> None:
             pass
     except OSError as exc:
         raise ArgumentProblem(f"{option} {excerpt(str(path))} is not writable: {exc.strerror or exc}") from None
+
+
+def output_file(option: str, path: Path, inputs: Iterable[Optional[Path]] = ()) -> None:
+    """``path`` must be a file this process can write (its directory is created if missing, as
+    :func:`output_directory`) and none of ``inputs`` (files the command reads; None: not given)."""
+    if path.is_dir():
+        raise ArgumentProblem(f"{option} {excerpt(str(path))} is a directory, not a file")
+    for source in inputs:
+        if source is not None and path.resolve() == Path(source).resolve():
+            raise ArgumentProblem(f"{option} {excerpt(str(path))} is also an input of this command; "
+                                  "choose another file")
+    output_directory(f"{option}'s directory", path.parent)
+
+
+def input_files(option: str, paths: Iterable[Path]) -> None:
+    """Every path must be an existing file."""
+    for path in paths:
+        if not path.is_file():
+            raise ArgumentProblem(f"{option} {excerpt(str(path))} is not a file")
 
 
 def refuse(command: str, problem: ArgumentProblem) -> int:

@@ -54,6 +54,7 @@ from pam_controller import CONTROLLERS
 from pam_interfaces import topics
 from pam_interfaces.config_file import default_config_path
 
+from pam_sim import arguments
 from pam_sim.graph import bringup
 from pam_sim.studies.experiment import PAPER_TABLE3, print_table
 from pam_sim.graph.record import FIRST_MESSAGE_LOG
@@ -308,10 +309,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo's cases; 0 on success, 1 if a stage failed."""
-    if args.duration is not None and not (0.0 < args.duration < float("inf")):
-        print(f"pam-arm demo: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
-        return 2
+    """Run the demo's cases; 0 on success, 1 if a stage failed, 2 for invalid arguments."""
+    try:
+        arguments.positive("--duration", args.duration)
+        arguments.output_directory("--out", args.out)
+    except arguments.ArgumentProblem as problem:
+        return arguments.refuse("demo", problem)
     start = time.perf_counter()
     summary = []
     for label, config_path, sub in case_configs(args.config):

@@ -30,6 +30,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Iterator, Optional, Protocol, Sequence
 
 from pam_model.config import ConfigError
+from pam_sim import arguments
 
 #: Largest chunk stepped at once: ~2 kB of state and temporaries per run.
 MAX_CHUNK = 2048
@@ -159,10 +160,10 @@ def parse_scheduler(text: str) -> tuple[str, Optional[int]]:
         count = text[len("local:"):]
         if count.isdigit() and int(count) >= 1:
             return "local", int(count)
-        raise ConfigError(f"--dask local:N needs a worker count N ≥ 1, got {text!r}")
+        raise ConfigError(f"--dask local:N needs a worker count N ≥ 1, got {arguments.excerpt(text)}")
     if _ADDRESS.match(text):
         return "address", None
-    raise ConfigError(f"--dask expects local, local:N or a scheduler address such as tcp://host:8786, got {text!r}")
+    raise ConfigError(f"--dask expects local, local:N or a scheduler address such as tcp://host:8786, got {arguments.excerpt(text)}")
 
 
 def add_executor_options(parser: Any) -> None:
@@ -171,6 +172,23 @@ def add_executor_options(parser: Any) -> None:
     parser.add_argument("--dask", default=None, metavar="SCHEDULER",
                         help="run on Dask: a scheduler address (tcp://host:8786) or local[:N] for a LocalCluster of N "
                              "workers on 127.0.0.1 (default: local processes, see --workers)")
+
+
+def check_executor_options(dask: Optional[str] = None, workers: Optional[int] = None) -> None:
+    """Refuse ``--workers`` < 1, ``--workers`` beside ``--dask`` or a malformed ``--dask``; commands
+    call it before any work, :func:`open_executor` again (whether a scheduler answers is only
+    known when it connects).
+
+    Raises
+    ------
+    ConfigError
+    """
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be ≥ 1, got {workers}")
+    if dask is not None:
+        if workers is not None:
+            raise ConfigError("--workers and --dask exclude each other (the cluster decides the workers)")
+        parse_scheduler(dask)
 
 
 def _import_distributed() -> Any:
@@ -216,13 +234,10 @@ def open_executor(dask: Optional[str] = None, workers: Optional[int] = None, fil
     Prints the Dask scheduler it uses to ``file`` (default sys.stdout); closes the client and
     any LocalCluster it started on exit (also on Ctrl-C).
     """
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be ≥ 1, got {workers}")
+    check_executor_options(dask, workers)
     if dask is None:
         yield LocalExecutor(workers)
         return
-    if workers is not None:
-        raise ConfigError("--workers and --dask exclude each other (the cluster decides the workers)")
     with _dask_client(dask) as client:
         executor = DaskExecutor(client)
         print(f"dask: {dask} -> scheduler {client.scheduler.address}, {executor.slots(0)} worker thread(s)", file=file or sys.stdout,

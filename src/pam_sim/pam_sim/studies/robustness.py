@@ -27,8 +27,10 @@ from pam_controller import CONTROLLERS
 from pam_interfaces.config_file import default_config_path
 from pam_model.schema import ConfigError
 
+from pam_sim import arguments
 from pam_sim.studies.batch import BatchResult, monte_carlo_draws, run_batch
-from pam_sim.studies.executors import add_executor_options, open_executor, rate_printer
+from pam_sim.studies.draw_options import add_draw_options, check_draw_options
+from pam_sim.studies.executors import add_executor_options, check_executor_options, open_executor, rate_printer
 from pam_sim.plant import ACTUATOR_MODES
 from pam_sim.scenario import Scenario, load_scenario
 
@@ -153,9 +155,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None, help="scenario YAML, e.g. a tuned config (default: config/paper.yaml)")
     parser.add_argument("--runs", type=int, default=200, help="Monte-Carlo runs per controller (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draw table (default 0)")
-    parser.add_argument("--mass-error", type=float, default=0.2, help="mass factor drawn in 1 ± this (default 0.2)")
-    parser.add_argument("--disturbance-scale", type=float, nargs=2, default=(0.0, 2.0), metavar=("LOW", "HIGH"),
-                        help="disturbance amplitude × U[LOW, HIGH] per joint (default 0 2)")
+    add_draw_options(parser, mass_error=0.2, disturbance_scale=(0.0, 2.0))
     parser.add_argument("--actuator-mode", choices=ACTUATOR_MODES, default=None, help="plant actuators (default: the config's)")
     parser.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS), help="laws to compare")
     parser.add_argument("--duration", type=float, default=None, help="run length [s] (default: the config's)")
@@ -170,8 +170,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def simulate_table(scenario: Scenario, args: argparse.Namespace) -> dict[str, BatchResult]:
     """Run the (sharded) draw table for each controller."""
-    if args.runs < 1:
-        raise ConfigError(f"--runs must be ≥ 1, got {args.runs}")
     try:
         draws = monte_carlo_draws(scenario, args.runs, args.seed, args.mass_error, tuple(args.disturbance_scale))
     except ValueError as exc:
@@ -188,10 +186,37 @@ def simulate_table(scenario: Scenario, args: argparse.Namespace) -> dict[str, Ba
     return results
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad options before any work.
+
+    Raises
+    ------
+    pam_sim.arguments.ArgumentProblem
+    ConfigError
+        For the executor options (:func:`~pam_sim.studies.executors.check_executor_options`).
+    """
+    if args.merge:
+        arguments.input_files("--merge", args.merge)
+    else:
+        arguments.at_least("--runs", args.runs)
+        arguments.positive("--duration", args.duration)
+        arguments.positive("--rate", args.rate)
+        check_draw_options(args)
+        check_executor_options(args.dask, args.workers)
+        if args.shard is not None and args.save is None:
+            raise arguments.ArgumentProblem("--shard needs --save PREFIX (the shard's results are merged later with --merge)")
+        if args.save is not None:
+            arguments.output_directory("--save", args.save.parent)  # PREFIX.<controller>.npz go there
+    arguments.output_directory("--out", args.out)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run or merge the study, print the summary, write summary.json and plots; returns 0."""
-    if args.shard is not None and args.save is None:
-        raise ConfigError("--shard needs --save PREFIX (the shard's results are merged later with --merge)")
+    """Run or merge the study, print the summary, write summary.json and plots; returns 0, or 2
+    for invalid arguments."""
+    try:
+        check_arguments(args)
+    except arguments.ArgumentProblem as problem:
+        return arguments.refuse("robustness", problem)
     if args.merge:
         results = merge(args.merge)
         p_max = float(next(iter(results.values())).meta.get("p_max_pa", 800e3))

@@ -39,8 +39,10 @@ from pam_interfaces.config_file import default_config_path
 from pam_model.config import load_valid_config
 from pam_model.schema import ConfigError
 
+from pam_sim import arguments
 from pam_sim.studies.batch import BatchResult, Draws, monte_carlo_draws, run_batch
-from pam_sim.studies.executors import Executor, add_executor_options, open_executor
+from pam_sim.studies.draw_options import add_draw_options, check_draw_options
+from pam_sim.studies.executors import Executor, add_executor_options, check_executor_options, open_executor
 from pam_sim.plant import ACTUATOR_MODES
 from pam_sim.scenario import Scenario, scenario_from_config
 
@@ -341,9 +343,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tune-p0", action="store_true", help="also search one P0 for every muscle")
     parser.add_argument("--tune-pre-contraction", action="store_true", help="also search a scale on every joint's ΔL0")
     parser.add_argument("--draws", type=int, default=3, help="plant draws per candidate (draw 0 = the scenario; default 3)")
-    parser.add_argument("--mass-error", type=float, default=0.1, help="mass factor drawn in 1 ± this (default 0.1)")
-    parser.add_argument("--disturbance-scale", type=float, nargs=2, default=(0.5, 1.5), metavar=("LOW", "HIGH"),
-                        help="disturbance amplitude × U[LOW, HIGH] per joint (default 0.5 1.5); phases uniform")
+    add_draw_options(parser, mass_error=0.1, disturbance_scale=(0.5, 1.5))
     parser.add_argument("--duration", type=float, default=None, help="run length [s] (default: the config's)")
     parser.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: the config's)")
     parser.add_argument("--popsize", type=int, default=5, help="population = popsize × searched quantities (default 5)")
@@ -354,8 +354,35 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", type=Path, default=None, help="markdown report (default: <out>_report.md)")
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad options before any work (the one per-joint check that needs the config,
+    ``--joint-weights`` against the joint count, follows in :func:`run` before the search).
+
+    Raises
+    ------
+    pam_sim.arguments.ArgumentProblem
+    ConfigError
+        For the executor options (:func:`~pam_sim.studies.executors.check_executor_options`).
+    """
+    arguments.positive("--duration", args.duration)
+    arguments.positive("--rate", args.rate)
+    for name, value, low in (("--draws", args.draws, 1), ("--popsize", args.popsize, 1), ("--maxiter", args.maxiter, 0)):
+        arguments.at_least(name, value, low)
+    check_draw_options(args)
+    if args.joint_weights is not None:
+        arguments.finite("--joint-weights", args.joint_weights, minimum=0.0)
+    arguments.finite("--energy-weight", [args.energy_weight], minimum=0.0)
+    check_executor_options(args.dask, args.workers)
+    arguments.output_file("--out", args.out, inputs=[args.config])
+    arguments.output_file("--report", report_path(args), inputs=[args.config, args.out])
+
+
 def run(args: argparse.Namespace) -> int:
-    """Tune, write the config and the report; returns 0."""
+    """Tune, write the config and the report; returns 0, or 2 for invalid arguments."""
+    try:
+        check_arguments(args)
+    except arguments.ArgumentProblem as problem:
+        return arguments.refuse("tune", problem)
     config_path = args.config or default_config_path()
     cfg = load_valid_config(config_path)
     base = scenario_from_config(cfg)
@@ -364,9 +391,6 @@ def run(args: argparse.Namespace) -> int:
         base = base.replace(scheme="sampled", actuator_mode=args.actuator_mode, **changes)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    for name, value, low in (("--draws", args.draws, 1), ("--popsize", args.popsize, 1), ("--maxiter", args.maxiter, 0)):
-        if value < low:
-            raise ConfigError(f"{name} must be ≥ {low}, got {value}")
     if args.joint_weights is not None and len(args.joint_weights) != base.dof:
         raise ConfigError(f"--joint-weights needs {base.dof} values, got {len(args.joint_weights)}")
     cost = Cost(args.cost, None if args.joint_weights is None else tuple(args.joint_weights), args.energy_weight)
