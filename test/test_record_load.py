@@ -1,12 +1,24 @@
 """A recorder on a busy machine gets every control sample the simulator published.
 
-The lockstep graph runs a bounded paper scenario while two busy-loop processes load both cores,
-``pam-arm record`` records every suite topic and is stopped (SIGSTOP) for a second mid-run; the
-verdict is by stamps, not by time: every lockstep state the simulator published (t = 0 to its
-last step) must be in the bag. Issue 11 saw 2,176–2,530 of 3,001 states reach a bag on a loaded
-machine with depth-1 publishers; the control topics' publishers now keep
-``qos.CONTROL_PUBLISHER_DEPTH`` samples (``qos.publisher_qos``).
+Two tests:
+
+* the lockstep graph runs a bounded paper scenario while two busy-loop processes load both
+  cores, ``pam-arm record`` records every suite topic and is stopped (SIGSTOP) for a second
+  mid-run; the verdict is by stamps, not by time: every lockstep state the simulator published
+  (t = 0 to its last step) must be in the bag. This one also passes with depth-1 publishers
+  (the transport's own buffers hold a one-second backlog of a self-paced lockstep run here), so
+  it does not show why the publishers keep a history;
+* the recorder is stopped while a writer with the contract's publisher profile
+  (``qos.publisher_qos``) sends ``STOPPED_SAMPLES`` numbered states, more than the transport
+  holds for a stopped reader and fewer than ``qos.CONTROL_PUBLISHER_DEPTH``: the samples the
+  transport dropped can only be repaired from the writer's history. The same stall with a
+  depth-1 writer is run beside it and must lose samples, so the test shows the stall is long
+  enough.
+
+Issue 11 saw 2,176–2,530 of 3,001 states reach a bag on a loaded machine with depth-1
+publishers; the control topics' publishers now keep ``qos.CONTROL_PUBLISHER_DEPTH`` samples.
 """
+import dataclasses
 import re
 import signal
 import subprocess
@@ -20,7 +32,9 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from pam_interfaces import topics
+from pam_interfaces import qos, topics
+from pam_interfaces.layout import pack_joint_state
+from test_record import node, start_recorder, wait_matched  # noqa: F401  (node: the publisher fixture)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -98,3 +112,73 @@ def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path):
     assert not missing, f"{len(missing)} of {len(published)} published states missing from the bag, first {missing[:5]}"
     assert k == published
 
+
+
+# ------------------------------------------------------------ a stall longer than the transport holds
+RATE_HZ = 1000.0
+"""Publishing rate of the numbered states [Hz]: the paper's control rate."""
+BEFORE_SAMPLES = 100
+"""States sent (and acknowledged) before the recorder is stopped."""
+STOPPED_SAMPLES = 900
+"""States sent while the recorder is stopped (0.9 s at 1 kHz). Fast DDS's shared-memory transport
+held 340-590 states for a stopped reader here (measured with depth-1 writers: 1-2 joints, 0.5-2 s
+stalls at 0.5-1 kHz); the rest must come from the writer's history of
+qos.CONTROL_PUBLISHER_DEPTH = 1000."""
+ACK_TIMEOUT_S = 60.0
+"""Bound on the wait for the recorder to acknowledge everything after it resumes [s] (the writer's
+periodic heartbeat, which starts the repair, comes every few seconds)."""
+
+
+def _publish(pub, first, count):
+    """Publish states ``first`` … ``first + count − 1`` (the number in position[0]) at RATE_HZ."""
+    start = time.monotonic()
+    for i in range(count):
+        delay = start + i / RATE_HZ - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        k = first + i
+        pub.publish(pack_joint_state(["joint1", "joint2"], [float(k), 0.0], None, None, k / RATE_HZ))
+
+
+def _record_across_a_stall(node, bag, spec):
+    """Numbers of the states in a bag recorded from a writer of QoS ``spec`` while the recorder was
+    stopped for STOPPED_SAMPLES of them, in bag order."""
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+
+    pub = node.create_publisher(JointState, topics.JOINT_STATES, spec.to_rclpy())
+    rec = start_recorder(bag, topics.JOINT_STATES)
+    try:
+        wait_matched(rec, pub)
+        _publish(pub, 0, BEFORE_SAMPLES)
+        assert pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        rec.send_signal(signal.SIGSTOP)
+        try:
+            _publish(pub, BEFORE_SAMPLES, STOPPED_SAMPLES)
+        finally:
+            rec.send_signal(signal.SIGCONT)
+        # by the protocol, not by time: every sample still in the writer's history is acknowledged
+        assert pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)), "the recorder did not catch up"
+        rec.send_signal(signal.SIGINT)
+        _, err = rec.communicate(timeout=60)
+        assert rec.returncode == 0, err
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+            rec.communicate()
+        node.destroy_publisher(pub)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        return [int(ts.deserialize_cdr(raw, c.msgtype).position[0]) for c, _, raw in reader.messages()]
+
+
+def test_a_stall_longer_than_the_transport_holds_is_repaired_from_the_publishers_history(tmp_path, node):
+    sent = BEFORE_SAMPLES + STOPPED_SAMPLES
+    shallow = _record_across_a_stall(node, tmp_path / "depth1", dataclasses.replace(qos.CONTROL_QOS, depth=1))
+    got = _record_across_a_stall(node, tmp_path / "contract", qos.publisher_qos(topics.JOINT_STATES))
+    print(f"recorder stopped for {STOPPED_SAMPLES} of {sent} states at {RATE_HZ:g} Hz: depth-1 writer "
+          f"{len(shallow)} recorded, contract writer (depth {qos.CONTROL_PUBLISHER_DEPTH}) {len(got)}")
+    assert shallow == sorted(shallow) and len(shallow) < sent, (
+        "a depth-1 writer lost nothing: the stall no longer overflows the transport's buffers, "
+        "so this test no longer shows the publishers' history at work; lengthen it")
+    assert got == list(range(sent)), f"missing {sorted(set(range(sent)) - set(got))[:10]}"

@@ -63,14 +63,31 @@ class Probe:
         self.node = rclpy.create_node("test_probe", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._recordings = []
 
     def record(self, msg_type, topic, qos=None):
         """List that fills with (steady receive time, message)."""
         out = []
         qos = qos or QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-        self.node.create_subscription(msg_type, topic, lambda m: out.append((time.monotonic(), m)), qos)
+        sub = self.node.create_subscription(msg_type, topic, lambda m: out.append((time.monotonic(), m)), qos)
+        self._recordings.append((sub, out))
         return out
+
+    def _drain(self):
+        """Take every message already queued on the recording subscriptions.
+
+        Why the probe lost messages of busy writers: the executor takes one message per ready
+        subscription per wait, 0.4-1.2 ms a message on this loaded machine (taken here in a loop:
+        0.04-0.15 ms). Behind three 2 kHz topics it fell 7-15 s behind; its reader's queue holds
+        about 6000 samples whatever depth the subscription asks for (measured: a reader not taken
+        from for 7 s held 6004-6027 of 20000), and a sample it could not queue was gone from the
+        writer's 1000-sample history before it was repaired (one run lost 40 % of each topic).
+        Drained, the probe fell 1.5-2.3 s behind in the same runs."""
+        for sub, out in self._recordings:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    out.append((time.monotonic(), taken[0]))
 
     def publisher(self, msg_type, topic):
         return self.node.create_publisher(msg_type, topic, qos_for(topic).to_rclpy())
@@ -81,6 +98,7 @@ class Probe:
             if predicate():
                 return True
             self.executor.spin_once(timeout_sec=0.01)
+            self._drain()
         return bool(predicate())
 
     def spin_for(self, seconds):
@@ -202,8 +220,8 @@ def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s,
                                              duration_s=duration_s)
     offline = scenario.run()
     t, q = stamped(states)
-    # the simulator's depth-1 writer may replace a state before a busy probe took it, so the
-    # probe may miss some (here up to 2 %; the loop itself misses none: no watchdog trip)
+    # a probe that falls more than its reader's queue (~6000 samples) plus the writer's history
+    # (1000) behind loses states (Probe._drain); the loop itself misses none: no watchdog trip
     assert len(t) >= 0.5 * len(offline.t), f"recorded {len(t)} of {len(offline.t)} states"
     assert t[0] == 0.0 and t[-1] == pytest.approx(duration_s)
     k = np.rint(t * scenario.settings.rate_hz).astype(int)
@@ -254,8 +272,8 @@ def test_three_link_configuration_runs_through_the_graph(graph, probe):
     assert error.shape[1] == 3
     p = node_parameters(THREE_LINK)
     sent = np.array([unpack_pressures(m, 3) for _, m in commands])
-    # every lockstep step took one accepted command (the simulator counts them); the probe, behind
-    # the controller's depth-1 writer, may miss some of them
+    # every lockstep step took one accepted command (the simulator counts them); a probe that falls
+    # far behind may miss some of them (see Probe._drain)
     accepted = int(re.search(r"accepted (\d+)", graph.output("sim_node").split("finished:")[-1]).group(1))
     assert accepted >= round(t[-1] * p["control_rate_hz"]) and len(sent) > 0.5 * len(t), (accepted, len(sent))
     assert sent.shape[1:] == (3, 2)
