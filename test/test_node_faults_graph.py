@@ -4,6 +4,7 @@ restarted lockstep simulator, a lockstep run under a CPU hog, a second commander
 valve driver. Verdicts are judged by message order and content; every wait is bounded
 and generous, every process (hogs included) is stopped in a finally."""
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,7 +18,7 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_ros_graph import PAPER, START_TIMEOUT_S, graph, node_parameters, pam_arm_up, probe  # noqa: E402,F401
+from test_ros_graph import LOCKSTEP_WATCHDOG_S, PAPER, START_TIMEOUT_S, graph, node_parameters, pam_arm_up, probe  # noqa: E402,F401
 
 from pam_interfaces import topics  # noqa: E402
 from pam_interfaces.layout import pack_pressures  # noqa: E402
@@ -79,31 +80,49 @@ def test_a_killed_controller_under_pam_arm_up_leaves_the_simulator_applying_the_
             os.kill(pid, 0)
 
 
+RESTART_DURATION_S = 5.0
+"""Simulated time [s] the restarted simulator runs before it ends by itself."""
+
+
+def new_time_line(stamps):
+    """The stamps [s] from the last backward jump on: the newest time line the probe heard.
+
+    After a restart the probe may also receive the dead simulator's last states late, and it
+    hears the new simulator only from the moment DDS has matched it (measured here up to 0.92 s
+    of the new run missed; VOLATILE topics deliver nothing from before the match)."""
+    jumps = [i + 1 for i in range(len(stamps) - 1) if stamps[i + 1] < stamps[i]]
+    return stamps[jumps[-1]:] if jumps else list(stamps)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known intermittent (issue 11 item 5, open): in about 1 run of 4 the simulator restarted after a "
-    "SIGKILL publishes t_0, the controller answers, and neither that answer nor the probe's copy of the "
-    "new states arrives; the controller's clock-jump reset itself is asserted in test_node_faults.py"))
 def test_restarting_the_lockstep_simulator_resumes_the_loop(graph, probe):
     states = probe.record(JointState, topics.JOINT_STATES)
     graph.start("trajectory_node", config_file=str(PAPER), use_sim_time=True)
     graph.start("controller_node", config_file=str(PAPER))
-    graph.start("sim_node", config_file=str(PAPER), mode="lockstep", watchdog_timeout_s=2.0)
+    graph.start("sim_node", config_file=str(PAPER), mode="lockstep", watchdog_timeout_s=LOCKSTEP_WATCHDOG_S)
     assert probe.spin_until(lambda: any(stamp_s(m) > 0.3 for _, m in states), START_TIMEOUT_S), graph.output("sim_node")
     graph.procs["sim_node"].send_signal(signal.SIGKILL)
     graph.procs["sim_node"].wait(timeout=10)
     t_restart = time.monotonic()
-    graph.start("sim_node", config_file=str(PAPER), mode="lockstep", watchdog_timeout_s=2.0)
-    def new_run():  # the states from the new simulator's t_0 on (the old one's may still arrive late)
-        after = [stamp_s(m) for t, m in states if t > t_restart]
-        return after[after.index(0.0):] if 0.0 in after else []
-
-    assert probe.spin_until(lambda: any(s > 0.3 for s in new_run()), START_TIMEOUT_S), (
-        f"new run seen by the probe: {len(new_run())} states, last {new_run()[-1:]} s\n" + graph.output("controller_node")[-1500:] + graph.output("sim_node")[-1500:] + graph.output("trajectory_node")[-800:])
-    assert np.all(np.diff(new_run()) >= 0.0)  # in order on the new time line
-    assert "clock jumped back" in graph.output("controller_node")
-    assert "; deterministic; " not in graph.output("sim_node")  # still running: no final line yet
-    for name in ("sim_node", "controller_node", "trajectory_node"):
+    graph.start("sim_node", config_file=str(PAPER), mode="lockstep", watchdog_timeout_s=LOCKSTEP_WATCHDOG_S,
+                duration_s=RESTART_DURATION_S)
+    # the new simulator starts at t_0 = 0 and advances only on accepted commands, so its own
+    # final line proves the loop resumed: every step of the new run was commanded, none self-paced
+    assert probe.spin_until(lambda: not graph.alive("sim_node"), 240.0), graph.output("sim_node")[-1500:]
+    assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")[-1500:]
+    steps = round(RESTART_DURATION_S * node_parameters(PAPER)["control_rate_hz"])
+    assert f"t = {RESTART_DURATION_S:.6f} s after {steps} steps; deterministic; guard ok: accepted" in (
+        graph.output("sim_node")), graph.output("sim_node")[-1500:] + graph.output("controller_node")[-1500:]
+    # the controller saw the clock jump back to the new t_0, reset itself and answered it
+    jump = re.search(r"clock jumped back from (\d+\.\d+) s to 0\.000000000 s", graph.output("controller_node"))
+    assert jump and float(jump.group(1)) > 0.0, graph.output("controller_node")[-1500:]
+    # the probe (matched whenever DDS got to it) heard the new time line in order up to its end
+    assert probe.spin_until(lambda: any(stamp_s(m) == RESTART_DURATION_S for t, m in states if t > t_restart), 30.0), (
+        "the final state of the new run did not reach the probe")
+    line = new_time_line([stamp_s(m) for t, m in states if t > t_restart])
+    # non-decreasing: until the first command the simulator republishes t_0
+    assert line[-1] == RESTART_DURATION_S and np.all(np.diff(line) >= 0.0), line[:5] + line[-5:]
+    for name in ("controller_node", "trajectory_node"):
         assert graph.alive(name), graph.output(name)
 
 
