@@ -182,3 +182,62 @@ def test_a_stall_longer_than_the_transport_holds_is_repaired_from_the_publishers
         "a depth-1 writer lost nothing: the stall no longer overflows the transport's buffers, "
         "so this test no longer shows the publishers' history at work; lengthen it")
     assert got == list(range(sent)), f"missing {sorted(set(range(sent)) - set(got))[:10]}"
+
+
+SUSTAINED_S = 15.0
+"""Length [s] of the sustained run below: 15 x the publishers' 1000-sample history at 1 kHz."""
+
+
+def test_a_recorder_beside_cpu_hogs_keeps_up_with_three_control_topics_at_1_khz(tmp_path, node):
+    # The loop's rate, sustained: joint_states, pressure_commands and muscle_pressures at 1 kHz
+    # each for SUSTAINED_S. A recorder that took one message per executor wait (0.4-1.2 ms each
+    # under load) fell behind by more than the writers' history and lost samples (measured at
+    # load 12: 118 of 15,000 per topic; at 2 kHz, 50-70 %); it now takes each queue in a loop.
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from pam_interfaces.layout import pack_pressures
+
+    names = (topics.JOINT_STATES, topics.PRESSURE_COMMANDS, topics.MUSCLE_PRESSURES)
+    kinds = (JointState, Float64MultiArray, Float64MultiArray)
+    pubs = [node.create_publisher(k, n, qos.publisher_qos(n).to_rclpy()) for k, n in zip(kinds, names)]
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(HOGS)]
+    bag = tmp_path / "sustained"
+    rec = start_recorder(bag, *names)
+    count = int(SUSTAINED_S * RATE_HZ)
+    try:
+        wait_matched(rec, *pubs)
+        start = time.monotonic()
+        for k in range(count):
+            delay = start + k / RATE_HZ - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            pubs[0].publish(pack_joint_state(["joint1", "joint2"], [float(k), 0.0], None, None, k / RATE_HZ))
+            pubs[1].publish(pack_pressures([float(k), 0.0, 0.0, 0.0]))
+            pubs[2].publish(pack_pressures([float(k), 1.0, 0.0, 0.0]))
+        for pub in pubs:  # by the protocol: the writers hold nothing unacknowledged
+            assert pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)), "the recorder did not catch up"
+        rec.send_signal(signal.SIGINT)
+        _, err = rec.communicate(timeout=120)
+        assert rec.returncode == 0, err
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+        if rec.poll() is None:
+            rec.kill()
+            rec.communicate()
+        for pub in pubs:
+            node.destroy_publisher(pub)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    got = {name: [] for name in names}
+    with Reader(bag) as reader:
+        for c, _, raw in reader.messages():
+            msg = ts.deserialize_cdr(raw, c.msgtype)
+            name = c.topic.lstrip("/")
+            got[name].append(int(msg.position[0] if name == topics.JOINT_STATES else msg.data[0]))
+    for name in names:
+        assert got[name] == list(range(count)), (
+            f"{name}: {len(got[name])} of {count} recorded, first missing "
+            f"{sorted(set(range(count)) - set(got[name]))[:5]}")

@@ -63,14 +63,17 @@ def adapted_qos(offers: Sequence[QoSProfile], depth: Optional[int] = None) -> Qo
     )
 
 
-def drain(executor: Any, count: Callable[[], int], idle_spins: int = 20, limit_s: float = 60.0) -> None:
-    """Run callbacks until ``idle_spins`` consecutive spins bring no new message, or for at most
-    ``limit_s`` [s] of wall time (a publisher that never stops). The limit is generous: a
-    recorder on a loaded machine may be seconds behind its acknowledged messages."""
+def drain(executor: Any, count: Callable[[], int], after_spin: Callable[[], None] = lambda: None,
+          idle_spins: int = 20, limit_s: float = 60.0) -> None:
+    """Run callbacks (each spin followed by ``after_spin``) until ``idle_spins`` consecutive spins
+    bring no new message, or for at most ``limit_s`` [s] of wall time (a publisher that never
+    stops). The limit is generous: a recorder on a loaded machine may be seconds behind its
+    acknowledged messages."""
     idle, deadline = 0, time.monotonic() + limit_s
     while idle < idle_spins and time.monotonic() < deadline:
         before = count()
         executor.spin_once(timeout_sec=0.005)
+        after_spin()
         idle = idle + 1 if count() == before else 0
 
 

@@ -145,6 +145,18 @@ class Recorder:
 
         return on_message
 
+    def take_queued(self) -> None:
+        """Write every message already queued on the subscriptions.
+
+        rclpy's executor takes one message per ready subscription per wait (0.4–1.2 ms a message
+        on a loaded 2-core machine); taking each queue in a loop costs a tenth of that, so a
+        recorder that fell behind busy writers catches up before their history (1000 samples)
+        moves past what it has not yet acknowledged (docs/recording.md)."""
+        for _, sub in self.subscriptions.values():
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    sub.callback(taken[0])
+
     @property
     def missing(self) -> list[str]:
         """Wanted topics of which nothing was recorded."""
@@ -204,11 +216,12 @@ def record(
                 recorder.poll_graph()
                 next_poll = now + GRAPH_POLL_S
             executor.spin_once(timeout_sec=0.05)
+            recorder.take_queued()
             bag.tick()
             if progress and bag.on_disk != reported:
                 reported = bag.on_disk
                 log(f"{PROGRESS_LOG} {reported} messages on disk")
-        drain(executor, lambda: bag.message_count)
+        drain(executor, lambda: bag.message_count, recorder.take_queued)
         executor.shutdown()
         node.destroy_node()
     finally:
