@@ -192,6 +192,8 @@ def start_lockstep_graph(graph, config, duration_s=0.0, **sim):
 
 LOCKSTEP_WATCHDOG_S = 5.0
 """Lockstep simulator watchdog [s] in the lockstep-equals-offline runs."""
+TRAJECTORY_WAIT_S = 60.0
+"""The controller's ``trajectory_wait_s`` [s] in the lockstep-equals-offline runs."""
 
 
 def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s, **controller):
@@ -207,7 +209,10 @@ def assert_lockstep_matches_offline(graph, probe, config, duration_s, timeout_s,
                 watchdog_timeout_s=LOCKSTEP_WATCHDOG_S)
     assert probe.spin_until(lambda: states, START_TIMEOUT_S), graph.output("sim_node")
     graph.start("trajectory_node", config_file=str(config), use_sim_time=True)
-    graph.start("controller_node", config_file=str(config), **controller)
+    # a state whose desired sample is later than trajectory_wait_s (wall clock; node default 2 s,
+    # which a loaded machine exceeded once) is answered by holding position, which leaves the
+    # offline loop without the simulator's watchdog noticing: wait as long as the run may take
+    graph.start("controller_node", config_file=str(config), **{"trajectory_wait_s": TRAJECTORY_WAIT_S, **controller})
     assert probe.spin_until(lambda: not graph.alive("sim_node"), timeout_s), "lockstep run did not finish"
     assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
     assert "no longer deterministic" not in graph.output("sim_node"), (
