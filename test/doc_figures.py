@@ -80,15 +80,6 @@ def row(rows: list[list[str]], first: str) -> list[str]:
     raise LookupError(f"no row {first!r} in {[r[0] for r in rows]}")
 
 
-def line_with(name: str, marker: str) -> str:
-    """The text from ``marker`` to the end of its paragraph in ``name`` (it must occur once)."""
-    text = read(name)
-    if text.count(marker) != 1:
-        raise LookupError(f"{name}: {marker!r} occurs {text.count(marker)} times, not once")
-    rest = text[text.index(marker):]
-    return rest.split("\n\n", 1)[0]
-
-
 def assert_figures(values, text: str, what: str) -> None:
     """Every number printed in ``text`` is the matching entry of ``values`` to its printed rounding."""
     figures = numbers(text)

@@ -14,7 +14,7 @@ import re
 import numpy as np
 import pytest
 
-from doc_figures import after, assert_after, assert_figures, bounds_after, numbers, read, row, table
+from doc_figures import after, assert_after, assert_figures, bounds_after, read, row, table
 from pam_controller import CONTROLLERS
 from pam_sim.metrics import ise_deg2s, run_metrics
 from pam_sim.studies.experiment import PAPER_TABLE3, configure, experiment_plan, lumped_disturbance

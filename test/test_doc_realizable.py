@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from doc_figures import after, assert_after, assert_figures, bounds_after, read, row, table
+from doc_figures import assert_after, assert_figures, bounds_after, read, row, table
 from pam_controller import CONTROLLERS, PressureLimits
 from pam_controller.allocation import PressureSplit
 from pam_model.config import load_config
