@@ -49,8 +49,10 @@ bench: $(STAMP)
 
 # Mutation testing (not part of `make test`; CPU-heavy, minutes to hours per target): cosmic-ray
 # mutates each module of mutation/<target>.toml in place, one mutant at a time, and runs that
-# target's fast tests; out/mutation/<target>.txt lists the survivors. Run nothing else from this
-# tree meanwhile (the sources are mutated while it runs). E.g. make mutation MUTATION_TARGETS=command_guard
+# target's fast tests; out/mutation/<target>.txt lists the survivors. Skipped without a run: the
+# mutants inside annotations (mutation/annotations_filter.py) and a toml's operators-filter. Run
+# nothing else from this tree meanwhile (the sources are mutated while it runs).
+# E.g. make mutation MUTATION_TARGETS=command_guard
 mutation-setup: $(MUTATION_STAMP)
 
 $(MUTATION_STAMP): $(STAMP)
@@ -63,6 +65,7 @@ mutation: $(MUTATION_STAMP)
 		rm -f out/mutation/$$t.sqlite; \
 		$(BIN)/cosmic-ray init mutation/$$t.toml out/mutation/$$t.sqlite; \
 		$(BIN)/cr-filter-operators out/mutation/$$t.sqlite mutation/$$t.toml; \
+		$(BIN)/python mutation/annotations_filter.py out/mutation/$$t.sqlite; \
 		$(BIN)/cosmic-ray --verbosity WARNING exec mutation/$$t.toml out/mutation/$$t.sqlite; \
 		$(BIN)/cr-report --show-diff --surviving-only out/mutation/$$t.sqlite > out/mutation/$$t.txt; \
 		tail -n 3 out/mutation/$$t.txt; \

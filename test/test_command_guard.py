@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -137,6 +138,11 @@ def test_warnings_are_rate_limited() -> None:
     assert sum(flags) == 2
     assert warns[1000].suppressed == 999
     assert g.status(1.5)["rejected"] == 1500
+
+
+def test_a_zero_warning_interval_warns_on_every_event() -> None:
+    g = make_guard(warn_interval_s=0.0)  # allowed: 0 <= warn_interval_s
+    assert [g.offer([np.nan] * 4, 0.001 * i).warn for i in range(5)] == [True] * 5
 
 
 def test_clamp_warnings_have_their_own_limiter() -> None:
@@ -276,6 +282,13 @@ def test_decision_fields_of_a_plain_accept_and_a_reject() -> None:
     assert g.offer([1.0], 1.01).warn  # the default warning interval is 1 s
     plain = Decision(True, None, np.zeros((1, 2), dtype=bool))  # the documented defaults
     assert (plain.reason, plain.warn, plain.suppressed) == ("", False, 0)
+
+
+def test_a_decision_is_a_value() -> None:
+    # a node keeps the last decision for its diagnostics: nobody can rewrite what was decided
+    d = make_guard().offer(np.full(4, 1e5), 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.accepted = False  # type: ignore[misc]
 
 
 def test_equal_limits_pin_every_output() -> None:
@@ -434,15 +447,17 @@ class GuardModel(RuleBasedStateMachine):
 
 
 TestGuardModel = GuardModel.TestCase
+# budgets relative to the loaded hypothesis profile: 150 and 200 examples under the default
+# (100), 30 and 40 under make mutation's `mutation` profile (20), where every mutant reruns them
 TestGuardModel.settings = settings(
-    max_examples=150,
+    max_examples=3 * settings.default.max_examples // 2,
     stateful_step_count=40,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=2 * settings.default.max_examples, deadline=None)
 @given(
     barrage=st.lists(st.tuples(commands(2), st.floats(0.0, 0.2)), min_size=1, max_size=60),
     policy=st.sampled_from(["hold", "vent"]),

@@ -5,12 +5,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pam_controller import CONTROLLERS, Gains, NominalModel, PressureLimits, Reference, make_controller, muscle_pressures
 from pam_controller.config import controller_config, read_p0
-from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
+from pam_controller.sliding_mode import ANTI_WINDUP, CHATTER_LOOP_GAIN
 from pam_model import PamManipulator, load_config
 from pam_interfaces.config_file import default_config_path
 from pam_model.config import ConfigError
@@ -100,6 +101,16 @@ def test_terminal_abftsmc_is_afftsmc_plus_the_backstepping_term(model, qref, e, 
     g = np.full(2, gamma)
     diff = ab.acceleration(e, ed, s_ab, ref, g) - af.acceleration(e, ed, s_af, ref, g)
     assert diff == pytest.approx(-e, abs=1e-12)
+
+
+@pytest.mark.parametrize(("kind", "options", "fast"), [
+    ("afftsmc", {}, True), ("abftsmc", {"virtual": "terminal"}, True), ("abftsmc", {"virtual": "linear"}, False)])
+def test_fast_surface_says_which_c1_term_the_surface_has(model, kind, options, fast):
+    ctrl = make_controller(kind, model, **options)
+    g, e = ctrl.gains, np.array([0.2, -0.05])
+    c1_term = g.c1 * np.abs(e) ** g.k1 * np.sign(e) if fast else g.c1 * e
+    assert ctrl.fast_surface is fast
+    assert ctrl.surface(e, np.zeros(2)) == pytest.approx(c1_term + g.c2 * np.abs(e) ** g.k2 * np.sign(e), rel=1e-14)
 
 
 def test_abftsmc_virtual_form_is_validated_and_read_from_config():
@@ -302,6 +313,65 @@ def test_batched_gains_equal_separate_controllers_bit_for_bit(model, kind):
         one = single.step(q[i], qd[i], ref, 1e-3)
         assert np.array_equal(out.dp[i], one.dp)
         assert np.array_equal(batch.gamma[i], single.gamma)
+
+
+# -- anti-windup (controller.anti_windup) ----------------------------------------------------
+# saturation sign per joint: +1 the muscles give less torque than asked, −1 more, 0 neither;
+# the switching term −γ tanh(s/φ_c) pushes against sign(s)
+HELD = [(1.0, -0.5), (-1.0, 0.5)]  # (saturation, s): the saturation opposes sign(s)
+FREE = [(1.0, 0.5), (-1.0, -0.5), (0.0, 0.5), (0.0, -0.5)]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize(("saturation", "s"), HELD + FREE)
+def test_conditional_anti_windup_holds_gamma_only_against_the_saturation(model, kind, saturation, s):
+    gains = Gains(gamma0=2.0, rho=4.0)
+    ctrl = make_controller(kind, model, gains, anti_windup="conditional")
+    surface, sat = np.array([s, 0.25]), np.array([saturation, 0.0])  # joint 2 never saturates
+    rate = ctrl.gamma_rate(surface, sat)
+    held = (saturation, s) in HELD
+    assert rate[0] == (0.0 if held else 4.0 * abs(s)) and rate[1] == 4.0 * 0.25
+    ctrl.adapt(surface, 0.5, sat)
+    assert list(ctrl.gamma) == [2.0 if held else 2.0 + 2.0 * abs(s), 2.5]
+    assert np.array_equal(ctrl.gamma_rate(surface), [4.0 * abs(s), 1.0])  # no saturation given: eq 47
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_without_anti_windup_saturation_does_not_change_the_adaptation(model, kind):
+    ctrl = make_controller(kind, model, Gains(gamma0=2.0, rho=4.0))
+    assert ctrl.anti_windup == "none"
+    surface, sat = np.array([-0.5, 0.5]), np.array([1.0, -1.0])  # both opposed: conditional would hold both
+    assert np.array_equal(ctrl.gamma_rate(surface, sat), [2.0, 2.0])
+    ctrl.adapt(surface, 0.5, sat)
+    assert list(ctrl.gamma) == [3.0, 3.0]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_adapt_without_a_hold_is_steps_update_bit_for_bit(model, kind):
+    # the node outputs with control() and then adapts; offline step() does both: same γ
+    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
+    q, qd, dt = np.array([0.3, 0.2]), np.array([0.0, 0.1]), 1e-3
+    stepped = make_controller(kind, model, anti_windup="conditional")
+    adapted = make_controller(kind, model, anti_windup="conditional")
+    for _ in range(3):
+        out = stepped.step(q, qd, ref, dt)
+        adapted.adapt(adapted.control(q, qd, ref, adapted.gamma, dt).surface, dt, np.zeros(2))
+        assert np.array_equal(stepped.gamma, adapted.gamma) and np.all(stepped.gamma > out.gamma)
+
+
+@pytest.mark.parametrize("rule", ANTI_WINDUP)
+def test_the_anti_windup_rule_read_from_yaml_is_the_rule_named(paper_cfg, rule):
+    # a rule parsed from a config file is a str equal to the name, not the same object
+    cfg = copy.deepcopy(paper_cfg)
+    cfg["controller"].update(yaml.safe_load(f"anti_windup: {rule}"))
+    ctrl = controller_config(cfg).build()
+    surface, sat = np.array([-0.5, 0.5]), np.array([1.0, -1.0])  # the saturation opposes s on both joints
+    assert (ctrl.gamma_rate(surface, sat) == 0.0).tolist() == [rule == "conditional"] * 2
+
+
+def test_an_unknown_anti_windup_rule_names_the_choices(model):
+    with pytest.raises(ValueError, match=r"anti_windup must be one of \('none', 'conditional'\), got 'always'"):
+        make_controller("afftsmc", model, anti_windup="always")
 
 
 # -- valves ----------------------------------------------------------------------------------
