@@ -216,6 +216,15 @@ def test_estop_vents_and_latches_until_reset() -> None:
     np.testing.assert_array_equal(g.output(0.22), np.full((2, 2), 1e5))
 
 
+def test_estopped_reports_the_latch() -> None:
+    g = make_guard()
+    assert not g.estopped
+    g.estop()
+    assert g.estopped
+    g.reset()
+    assert not g.estopped
+
+
 def test_estop_beats_the_watchdog_and_reset_without_estop_is_noop() -> None:
     g = make_guard(2, "hold")
     g.offer(np.full(4, 2e5), 0.0)
@@ -242,6 +251,7 @@ def test_estop_beats_the_watchdog_and_reset_without_estop_is_noop() -> None:
         ({"watchdog_timeout_s": 0.0}, "watchdog_timeout_s"),
         ({"watchdog_timeout_s": -0.1}, "watchdog_timeout_s"),
         ({"p_max_pa": [5e5] * 5}, "broadcastable"),  # longer than 2n: not the flat layout
+        ({"p_max_pa": [[5e5, 5e5]] * 4}, r"broadcastable to \(2, 2\), got shape \(4, 2\)"),  # 2n rows: not flat either
         ({"watchdog_timeout_s": math.nan}, "watchdog_timeout_s"),
         ({"safe_state": "float"}, "safe_state must be 'hold' or 'vent'"),
         ({"p_max_pa": [1.0, 2.0, 3.0]}, "broadcastable"),
@@ -273,12 +283,20 @@ def test_limits_in_the_flat_layout_are_right_then_left_per_joint() -> None:
     np.testing.assert_array_equal(pair.p0, [[1e5, 2e5]] * 3)
 
 
+def test_the_flat_limit_layout_holds_for_any_joint_count() -> None:
+    n = 300  # 2n = 600: beyond the small integers CPython shares, so only an equality test matches
+    flat_max = np.arange(1.0, 2 * n + 1) * 1e3
+    g = CommandGuard(n, 0.0, flat_max, 0.0, 0.1)
+    np.testing.assert_array_equal(g.p_max, flat_max.reshape(n, 2))
+
+
 def test_decision_fields_of_a_plain_accept_and_a_reject() -> None:
     g = make_guard(3)
     d = g.offer(np.full((3, 2), 2e5), 0.0)  # accepted, nothing clamped: nothing to warn about
     assert d.accepted and (d.reason, d.warn, d.suppressed) == ("", False, 0)
     bad = g.offer([1.0], 0.01)
     assert not bad.accepted and bad.clamped.shape == (3, 2) and not bad.clamped.any()
+    assert bad.warn and not g.offer([1.0], 0.5).warn
     assert g.offer([1.0], 1.01).warn  # the default warning interval is 1 s
     plain = Decision(True, None, np.zeros((1, 2), dtype=bool))  # the documented defaults
     assert (plain.reason, plain.warn, plain.suppressed) == ("", False, 0)

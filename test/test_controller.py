@@ -235,6 +235,19 @@ def test_a_batch_of_states_under_one_gain_set_equals_each_state(model, kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_a_batch_of_states_can_share_one_gamma(model, kind):
+    # states with a batch axis, γ of shape (n,): every row is answered with that γ
+    q = np.array([[0.3, 0.2], [0.1, -0.1]])
+    qd = np.array([[0.0, 0.1], [1.0, -0.5]])
+    gamma = np.array([4.0, 9.0])
+    ref = Reference(np.array([0.2, 0.0]), np.array([0.5, 0.5]), np.array([-0.2, 1.0]))
+    ctrl = make_controller(kind, model)
+    out = ctrl.control(q, qd, ref, gamma, 1e-3)
+    for i in range(len(q)):
+        assert out.dp[i] == pytest.approx(ctrl.control(q[i], qd[i], ref, gamma, 1e-3).dp, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_plain_lists_are_read_as_arrays(model, kind):
     ctrl = make_controller(kind, model)
     ref = Reference([0.1, 0.0], [1.0, 0.5], [0.5, -1.0])
