@@ -14,9 +14,6 @@ import ast
 import sys
 from pathlib import Path
 
-from cosmic_ray.work_db import use_db
-from cosmic_ray.work_item import WorkerOutcome, WorkResult
-
 Span = tuple[tuple[int, int], tuple[int, int]]
 
 
@@ -39,6 +36,9 @@ def annotation_spans(source: str) -> list[Span]:
 
 def main(session: str) -> int:
     """Mark the pending mutants inside an annotation as skipped; print how many."""
+    from cosmic_ray.work_db import use_db  # make mutation-setup installs it; annotation_spans needs none
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
     spans: dict[str, list[Span]] = {}
     skipped = 0
     with use_db(session) as db:
