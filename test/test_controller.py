@@ -248,6 +248,17 @@ def test_a_batch_of_states_can_share_one_gamma(model, kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_swapped_per_joint_gains_govern_the_next_output(model, kind):
+    ctrl = make_controller(kind, model, Gains(c1=[20.0, 25.0], k=[6.0, 4.0]))
+    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
+    q, qd, gamma = np.array([0.3, 0.2]), np.array([0.0, 0.1]), np.array([4.0, 9.0])
+    ctrl.control(q, qd, ref, gamma)
+    swapped = Gains(c1=[20.0, 30.0], k=[6.0, 4.0])
+    ctrl.set_gains(swapped)
+    assert np.array_equal(ctrl.control(q, qd, ref, gamma).dp, make_controller(kind, model, swapped).control(q, qd, ref, gamma).dp)
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_plain_lists_are_read_as_arrays(model, kind):
     ctrl = make_controller(kind, model)
     ref = Reference([0.1, 0.0], [1.0, 0.5], [0.5, -1.0])
@@ -303,6 +314,17 @@ def test_a_batch_of_p0_equals_separate_models(kind):
     for i in range(3):
         one = make_controller(kind, NominalModel(PamManipulator.paper(), p0[i])).control(q, qd, ref, np.full(2, 2.0))
         assert out.dp[i] == pytest.approx(one.dp, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_batch_of_one_p0_keeps_its_batch_axis(kind):
+    batch = make_controller(kind, NominalModel(PamManipulator.paper(), P0[None]))
+    one = make_controller(kind, NominalModel(PamManipulator.paper(), P0))
+    q, qd = np.array([0.3, 0.2]), np.array([0.0, 0.1])
+    ref = Reference(np.array([0.2, 0.0]), np.array([0.5, 0.5]), np.array([-0.2, 1.0]))
+    out = batch.control(q, qd, ref, np.full(2, 2.0))
+    assert out.dp.shape == (1, 2)
+    assert out.dp[0] == pytest.approx(one.control(q, qd, ref, np.full(2, 2.0)).dp, rel=1e-12)
 
 
 def test_an_output_is_a_value():
