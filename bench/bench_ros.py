@@ -13,7 +13,8 @@ the same run, and realtime-mode period jitter.
    (median of its 1 s windows), the ratio to the ping-pong (target >= 0.8), and, measured in
    this process without DDS, the compute a step needs (controller step, pressure split, RK4,
    message packing), which bounds the ratio from above: 1 / (1 + compute · pingpong rate).
-3. cold start: each node's process start to its first message (target <= 2 s).
+3. cold start: each node's process start to its first message (target <= 2 s); the controller's
+   first message is its answer to a ``joint_states`` this process publishes.
 4. realtime: the same graph in realtime mode at ``--jitter-rate`` (default 500 Hz) for
    ``--jitter-s`` (default 60 s); p50/p99/max of |tick interval − period| of the simulator's
    steady-clock timer (its own ring buffer, reported on ``/diagnostics``), and lost periods.
@@ -188,23 +189,30 @@ def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s
     return reports
 
 
-def cold_start_s(config: Path, timeout_s: float = 60.0) -> dict[str, float]:
-    """Seconds from starting each node's process to its first message (sim_node: joint_states,
-    lockstep; controller_node: /diagnostics; trajectory_node: desired_trajectory), one at a time."""
+def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
+    """Seconds from starting each node's process to its first message, one node at a time:
+    sim_node its first joint_states (lockstep); controller_node its first pressure_commands, in
+    answer to the joint_states this process publishes every 10 ms (stamps advancing; with
+    ``trajectory_wait_s`` 0 it answers without a trajectory by holding position, the same
+    step); trajectory_node its first desired_trajectory. NaN where none came within
+    ``timeout_s`` or the process ended first (no wait for a node that died)."""
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
     from pam_interfaces import topics
-    from pam_interfaces.qos import qos_for
+    from pam_interfaces.layout import pack_joint_state
+    from pam_interfaces.qos import publisher_qos, qos_for
     from pam_sim.graph.bringup import node_commands, node_environment, stop_all
+    from pam_sim.scenario import load_scenario
 
     rclpy.init()
     node = rclpy.create_node("bench_cold_start")
     first: dict[str, float] = {}
-    watch = {"sim_node": (JointState, topics.JOINT_STATES), "controller_node": (DiagnosticArray, topics.DIAGNOSTICS),
+    watch = {"sim_node": (JointState, topics.JOINT_STATES),
+             "controller_node": (Float64MultiArray, topics.PRESSURE_COMMANDS),
              "trajectory_node": (JointTrajectory, topics.DESIRED_TRAJECTORY)}
     current = {"name": ""}
 
@@ -214,11 +222,23 @@ def cold_start_s(config: Path, timeout_s: float = 60.0) -> dict[str, float]:
 
     for name, (kind, topic) in watch.items():
         node.create_subscription(kind, topic, lambda _msg, name=name: seen(name), qos_for(topic).to_rclpy())
+    states = node.create_publisher(JointState, topics.JOINT_STATES, publisher_qos(topics.JOINT_STATES).to_rclpy())
+    scenario = load_scenario(config)
+    names = [f"joint{i + 1}" for i in range(scenario.dof)]
+    sent = {"count": 0}
+
+    def stimulate() -> None:  # the controller's input, while the controller is the node under test
+        if current["name"] == "controller_node":
+            sent["count"] += 1
+            stamp = sent["count"] * scenario.settings.period
+            states.publish(pack_joint_state(names, scenario.q0, [0.0] * scenario.dof, None, stamp))
+
+    node.create_timer(0.01, stimulate)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     out = {}
     try:
-        for cmd in node_commands(config, "lockstep", 1.0):
+        for cmd in node_commands(config, "lockstep", 1.0, {"controller_node": {"trajectory_wait_s": 0.0}}):
             if cmd.name not in watch:
                 continue
             current["name"] = cmd.name
@@ -226,7 +246,8 @@ def cold_start_s(config: Path, timeout_s: float = 60.0) -> dict[str, float]:
             procs = {cmd.name: subprocess.Popen(cmd.argv, env=node_environment(), stdout=subprocess.DEVNULL,
                                                 stderr=subprocess.DEVNULL)}
             try:
-                while cmd.name not in first and time.perf_counter() - start < timeout_s:
+                while (cmd.name not in first and time.perf_counter() - start < timeout_s
+                       and procs[cmd.name].poll() is None):
                     executor.spin_once(timeout_sec=0.01)
             finally:
                 stop_all(procs)
