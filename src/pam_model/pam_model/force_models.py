@@ -12,7 +12,9 @@ not touched.
 A model may also carry a *scalar form* (``register_force_model(name, scalar=fn)``): the same
 formula on plain floats with :mod:`math`, which the per-step path of one arm uses
 (:mod:`pam_model.scalar_manipulator`); a model without one is evaluated through numpy there
-too. Tests bind the two forms to 1e-12 relative.
+too. The scalar form binds one muscle's constants once and returns that muscle's E_p as a
+function of its deformed geometry (what the per-step path evaluates four times per plant
+derivative). Tests bind the two forms to 1e-12 relative.
 """
 from __future__ import annotations
 
@@ -44,8 +46,10 @@ class ElasticTerms(NamedTuple):
 
 
 ForceModel = Callable[[MuscleParameters, Geometry], ElasticTerms]
-ScalarForceModel = Callable[[float, float, float, float, float, float, float, float], tuple[float, float]]
-"""``fn(μ [Pa], ln Ψ, R_o² − R_i² [m²], λ, r_o² [m²], r_i² [m²], Φ [m²], Γ [m²]) -> (E_p [N], σ_el(r_o) [Pa])``."""
+ScalarElasticForce = Callable[[float, float, float, float, float], float]
+"""``f(λ, r_o² [m²], r_i² [m²], Φ [m²], Γ [m²]) -> E_p [N]`` of one muscle."""
+ScalarForceModel = Callable[[float, float, float], ScalarElasticForce]
+"""``fn(μ [Pa], ln Ψ, R_o² − R_i² [m²]) -> f``: the muscle's constants bound once."""
 
 _MODELS: dict[str, ForceModel] = {}
 _SCALAR: dict[str, ScalarForceModel] = {}
@@ -86,13 +90,19 @@ def force_model_names() -> list[str]:
     return list(_MODELS)
 
 
-def _neo_hookean_scalar(mu: float, log_psi: float, wall: float, lam: float, ro_sq: float, ri_sq: float,
-                        phi: float, gain: float) -> tuple[float, float]:
-    """:func:`neo_hookean` on floats, term for term in the same order."""
-    rho = 0.5 * math.log(ro_sq / ri_sq)
-    contact = (mu / lam) * (0.5 * log_psi - rho + 0.5 * phi * (1.0 / ri_sq - 1.0 / ro_sq))
-    axial = (math.pi * mu * phi / lam) * (rho - 0.5 * log_psi) + math.pi * mu * (lam * lam - 1.0 / lam) * wall / lam
-    return gain * contact + axial, contact
+def _neo_hookean_scalar(mu: float, log_psi: float, wall: float) -> ScalarElasticForce:
+    """:func:`neo_hookean`'s E_p on floats for one muscle, term for term in the same order (the
+    products of constants that the formula forms first, π μ and ½ ln Ψ, bound once)."""
+    half_log_psi = 0.5 * log_psi
+    pi_mu = math.pi * mu
+    log = math.log
+
+    def elastic_force(lam: float, ro_sq: float, ri_sq: float, phi: float, gain: float) -> float:
+        rho = 0.5 * log(ro_sq / ri_sq)
+        contact = (mu / lam) * (half_log_psi - rho + 0.5 * phi * (1.0 / ri_sq - 1.0 / ro_sq))
+        return gain * contact + ((pi_mu * phi / lam) * (rho - half_log_psi) + pi_mu * (lam * lam - 1.0 / lam) * wall / lam)
+
+    return elastic_force
 
 
 @register_force_model("neo_hookean", scalar=_neo_hookean_scalar)
@@ -122,10 +132,9 @@ def neo_hookean(muscle: MuscleParameters, geo: Geometry) -> ElasticTerms:
     return ElasticTerms(geo.pressure_gain * contact + axial, contact)
 
 
-def _gaylord_scalar(mu: float, log_psi: float, wall: float, lam: float, ro_sq: float, ri_sq: float,
-                    phi: float, gain: float) -> tuple[float, float]:
-    """:func:`gaylord` on floats."""
-    return 0.0, 0.0
+def _gaylord_scalar(mu: float, log_psi: float, wall: float) -> ScalarElasticForce:
+    """:func:`gaylord` on floats: no elastic force."""
+    return lambda lam, ro_sq, ri_sq, phi, gain: 0.0
 
 
 @register_force_model("gaylord", scalar=_gaylord_scalar)

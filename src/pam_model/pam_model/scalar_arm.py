@@ -40,7 +40,10 @@ class ScalarArm:
         return out
 
     def _dynamics(self, q: Sequence[float], qd: Sequence[float]) -> tuple[Matrix, list[float]]:
+        """:meth:`dynamics` evaluated afresh (the plant's RK4 stages, which never repeat)."""
         n = self.n
+        if n == 2:  # the same sums, unrolled (the loops below cost 4× the arithmetic here)
+            return self._dynamics_2(q, qd)
         th, om2 = [], []
         a = b = 0.0
         for qi, qdi in zip(q, qd):
@@ -77,6 +80,22 @@ class ScalarArm:
             acc += cor[r] + self._gw[r] * math.sin(th[r])
             bias[r] = acc
         return m, bias
+
+    def _dynamics_2(self, q: Sequence[float], qd: Sequence[float]) -> tuple[Matrix, list[float]]:
+        """:meth:`_dynamics` for two joints: the same operations on the same operands (sums
+        taken in either order, which IEEE addition does not distinguish)."""
+        (d0, _), (_, d1) = self._diag
+        ((_, _, w01, w10),) = self._pairs
+        g0, g1 = self._gw
+        th0, q1 = q
+        th1 = th0 + q1
+        om0, qd1 = qd
+        om1 = om0 + qd1
+        d = th0 - th1
+        cd, sd = math.cos(d), math.sin(d)
+        m01, m10 = w01 * cd + d1, w10 * cd
+        b1 = w10 * -sd * (om0 * om0) + g1 * math.sin(th1)
+        return [[(d0 + m10) + m01, m01], [m10 + d1, d1]], [(w01 * sd * (om1 * om1) + g0 * math.sin(th0)) + b1, b1]
 
 
 def solve(matrix: Matrix, rhs: Sequence[float]) -> list[float]:

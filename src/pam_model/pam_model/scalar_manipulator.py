@@ -30,23 +30,23 @@ class ScalarManipulator:
         self.n = manipulator.dof
         self.arm = ScalarArm(manipulator.arm)
         self.spool = manipulator.spool_radii.tolist()
-        self._force = scalar_force_model(bank.force_model)
+        force = scalar_force_model(bank.force_model)
         pre = manipulator.pre_contractions.tolist()
         two_pi_n_sq = ((2.0 * math.pi * bank.turns) ** 2).ravel().tolist()
         length = bank.length.ravel().tolist()
         ro0_sq = (bank.outer_radius ** 2).ravel().tolist()
-        muscles = [
-            (length[m] - pre[m // 2], length[m], length[m] ** 2, two_pi_n_sq[m] * ro0_sq[m], two_pi_n_sq[m],
-             ro0_sq[m], lo, hi, mu, wall, log_psi)
+        # per muscle in (right, left) order per joint: joint index, spool radius with the sign of
+        # its travel (λ = (L − ΔL0 ∓ q r_s)/L), constants of the geometry, the stretch limits and
+        # the muscle's elastic force E_p(λ, r_o², r_i², Φ, Γ) with its constants bound
+        self._muscles = [
+            (m // 2, (-1.0 if m % 2 == 0 else 1.0) * self.spool[m // 2], length[m] - pre[m // 2], length[m],
+             length[m] ** 2, two_pi_n_sq[m] * ro0_sq[m], two_pi_n_sq[m], ro0_sq[m], lo, hi, wall,
+             force(mu, log_psi, wall))
             for m, (lo, hi, mu, wall, log_psi) in enumerate(zip(
                 bank.stretch_min.ravel().tolist(), bank.stretch_max.ravel().tolist(),
                 bank.shear_modulus.ravel().tolist(), bank.wall_area_factor.ravel().tolist(),
                 bank.log_psi.ravel().tolist()))
         ]
-        # per muscle in (right, left) order per joint: joint index, spool radius with the sign of
-        # its travel (λ = (L − ΔL0 ∓ q r_s)/L), constants
-        self._muscles = [(m // 2, (-1.0 if m % 2 == 0 else 1.0) * self.spool[m // 2], *c)
-                         for m, c in enumerate(muscles)]
         self._last_q: list[float] | None = None
         self._last: tuple[list[float], list[float]] = ([], [])
 
@@ -75,20 +75,20 @@ class ScalarManipulator:
         self._last_q = q
         return out
 
-    def _gain_and_offset(self, q: list[float]) -> tuple[list[float], list[float]]:
-        force = self._force
+    def _gain_and_offset(self, q: Sequence[float]) -> tuple[list[float], list[float]]:
+        """:meth:`gain_and_offset` evaluated afresh (the plant's RK4 stages, which never repeat)."""
         gains, offsets = [], []
         pi = math.pi
-        for (j, signed_spool, free, length, length_sq, b_sq, tpn_sq, ro0_sq, lo, hi, mu, wall,
-             log_psi) in self._muscles:
+        two_pi = 2.0 * pi  # formed first in 2π l²/(2π n)², as in pam_model.geometry.deformed
+        for j, signed_spool, free, length, length_sq, b_sq, tpn_sq, ro0_sq, lo, hi, wall, elastic in self._muscles:
             lam = (free + q[j] * signed_spool) / length
             if not lo < lam < hi:
                 raise OutsideScalarPath(f"stretch {lam} outside ({lo}, {hi})")
             l = lam * length
             ro_sq = (length_sq * (1.0 - lam * lam) + b_sq) / tpn_sq
-            gain = pi * ro_sq - 2.0 * pi * l * l / tpn_sq
+            gain = pi * ro_sq - two_pi * l * l / tpn_sq
             gains.append(gain)
-            offsets.append(force(mu, log_psi, wall, lam, ro_sq, ro_sq - wall / lam, ro_sq - ro0_sq / lam, gain)[0])
+            offsets.append(elastic(lam, ro_sq, ro_sq - wall / lam, ro_sq - ro0_sq / lam, gain))
         return gains, offsets
 
     def h_and_nu(self, gains: Sequence[float], offsets: Sequence[float], p0: Sequence[float]) -> tuple[list[float], list[float]]:

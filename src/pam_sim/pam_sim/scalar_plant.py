@@ -37,6 +37,8 @@ class ScalarPlant:
         self._factor = float(plant.mass_factor)
         self._disturbance = disturbance
         self._stop_lo, self._stop_hi = (np.broadcast_to(b, (plant.n,)).tolist() for b in plant.stops)
+        self._joint_muscles = [(2 * j, r) for j, r in enumerate(manipulator.spool)]
+        """(index of the joint's right muscle, spool radius r_s [m]) per joint."""
         self._domain = list(zip(*(np.broadcast_to(b, (plant.n,)).tolist() for b in plant.domain)))
 
     def _at_stops(self, q: Sequence[float]) -> Sequence[float]:
@@ -83,36 +85,63 @@ class ScalarPlant:
         """(gauge pressures [Pa], muscle forces [N], 2n values each; joint torques (F_R − F_L) r_s
         [N·m], n values) acting at state x under the held ``command`` [Pa] (see
         :meth:`Plant.applied`), the two muscles of a joint in one pass."""
-        return self._loads_at(self._at_stops(x[:self.n]), x, command)
+        source = self._pressures(x, command)
+        return (source, *self._forces(self._man.gain_and_offset(self._at_stops(x[:self.n])), source))
 
-    def _loads_at(self, q: Sequence[float], x: Sequence[float],
-                  command: Sequence[float]) -> tuple[list[float], list[float], list[float]]:
-        """:meth:`loads` with the joint angles q [rad] already clipped to the stops."""
-        n = self.n
-        source = x[2 * n:] if self._lag > 0.0 else command
-        gains, offsets = self._man.gain_and_offset(q)
-        if self._bounded:  # physical mode; in ideal mode the bounds are ±inf and change nothing
-            lo, hi, f_lo = self._p_lo, self._p_hi, self._f_lo
-            source = [lo if p < lo else (hi if p > hi else p) for p in source]
-            forces = [f_lo if f < f_lo else f for f in (e - g * p for g, e, p in zip(gains, offsets, source))]
-        else:
-            forces = [e - g * p for g, e, p in zip(gains, offsets, source)]
-        it = iter(forces)
-        return list(source), forces, [(f_r - f_l) * r for f_r, f_l, r in zip(it, it, self._man.spool)]
+    def _pressures(self, x: Sequence[float], command: Sequence[float]) -> list[float]:
+        """The 2n gauge pressures [Pa] acting at state x: the lag state or the held command,
+        limited to what the valves hold (physical mode; the bounds are ±inf in ideal mode)."""
+        source = x[2 * self.n:] if self._lag > 0.0 else command
+        if not self._bounded:
+            return list(source)
+        lo, hi = self._p_lo, self._p_hi
+        return [lo if p < lo else (hi if p > hi else p) for p in source]
+
+    def _forces(self, terms: tuple[list[float], list[float]], pressures: Sequence[float]) -> tuple[list[float], list[float]]:
+        """(muscle forces E_p − Γ P [N], floored at the slack limit (−inf in ideal mode), joint
+        torques (F_R − F_L) r_s [N·m]) from (Γ, E_p) of :meth:`ScalarManipulator.gain_and_offset`:
+        one pass over the joints (a comprehension per list costs more than the arithmetic)."""
+        gains, offsets = terms
+        f_lo = self._f_lo
+        forces, torques = [], []
+        for a, r in self._joint_muscles:
+            b = a + 1
+            f_r = offsets[a] - gains[a] * pressures[a]
+            f_l = offsets[b] - gains[b] * pressures[b]
+            if f_r < f_lo:
+                f_r = f_lo
+            if f_l < f_lo:
+                f_l = f_lo
+            forces += (f_r, f_l)
+            torques.append((f_r - f_l) * r)
+        return forces, torques
 
     def derivative(self, t: float, x: Sequence[float], command: Sequence[float]) -> list[float]:
         """ẋ at time t [s] for state x and held ``command`` [Pa] (see :meth:`Plant.derivative`).
 
         q̈ solves (f M) q̈ = τ − f (C q̇ + G) as M q̈ = (τ − f (C q̇ + G)) / f for the mass factor f.
         """
+        return self._derivative(t, x, command, self._pressures(x, command), True)
+
+    def _derivative(self, t: float, x: Sequence[float], command: Sequence[float], pressures: Sequence[float],
+                    repeat: bool) -> list[float]:
+        """:meth:`derivative` with the acting ``pressures`` [Pa] given (:meth:`_pressures`);
+        ``repeat``: the state may repeat the last one evaluated (the sample state, which the
+        controller has just evaluated), else the model terms are evaluated afresh."""
         n = self.n
         q, qd = self._at_stops(x[:n]), x[n:2 * n]
-        tau = self._loads_at(q, x, command)[2]
-        if self._disturbance is not None:
-            tau = [ti + di for ti, di in zip(tau, self._disturbance(t))]
-        mass, bias = self._man.arm.dynamics(q, qd)
+        man = self._man
+        if repeat:
+            terms, (mass, bias) = man.gain_and_offset(q), man.arm.dynamics(q, qd)
+        else:
+            terms, (mass, bias) = man._gain_and_offset(q), man.arm._dynamics(q, qd)
+        tau = self._forces(terms, pressures)[1]
         factor = self._factor
-        out = qd + solve(mass, [(ti - factor * bi) / factor for ti, bi in zip(tau, bias)])
+        if self._disturbance is None:
+            rhs = [(ti - factor * bi) / factor for ti, bi in zip(tau, bias)]
+        else:
+            rhs = [((ti + di) - factor * bi) / factor for ti, di, bi in zip(tau, self._disturbance(t), bias)]
+        out = qd + solve(mass, rhs)
         if self._lag > 0.0:
             lo, hi, lag = self._p_lo, self._p_hi, self._lag
             out += [((lo if c < lo else (hi if c > hi else c)) - p) / lag for c, p in zip(command, x[2 * n:])]
@@ -124,16 +153,21 @@ class ScalarPlant:
         for v, (lo, hi) in zip(x, self._domain):
             if not lo < v < hi:
                 raise OutsideScalarPath(f"joint angles {list(x[:self.n])} outside the model's domain")
-        f = self.derivative
+        f = self._derivative
+        lagged = self._lag > 0.0
+        held = self._pressures(x, command)  # without a lag, the pressures of every stage
         dt = period / substeps
         half = 0.5 * dt
         sixth = dt / 6.0
         x = list(x)
         for i in range(substeps):
             ti = t + i * dt
-            k1 = f(ti, x, command)
-            k2 = f(ti + 0.5 * dt, [xi + half * ki for xi, ki in zip(x, k1)], command)
-            k3 = f(ti + 0.5 * dt, [xi + half * ki for xi, ki in zip(x, k2)], command)
-            k4 = f(ti + dt, [xi + dt * ki for xi, ki in zip(x, k3)], command)
+            k1 = f(ti, x, command, self._pressures(x, command) if lagged else held, i == 0)
+            y = [xi + half * ki for xi, ki in zip(x, k1)]
+            k2 = f(ti + 0.5 * dt, y, command, self._pressures(y, command) if lagged else held, False)
+            y = [xi + half * ki for xi, ki in zip(x, k2)]
+            k3 = f(ti + 0.5 * dt, y, command, self._pressures(y, command) if lagged else held, False)
+            y = [xi + dt * ki for xi, ki in zip(x, k3)]
+            k4 = f(ti + dt, y, command, self._pressures(y, command) if lagged else held, False)
             x = self.contact([xi + sixth * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)])
         return x
