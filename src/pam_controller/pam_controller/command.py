@@ -50,9 +50,9 @@ def command(controller: SlidingModeController, q: ArrayLike, qd: ArrayLike, ref:
     """One sampled period at measured q [rad], q̇ [rad/s] and reference ``ref``, period T_s [s]:
     output with the current γ, pressures allocated, then γ advanced by γ̇·T_s (ρ|s|, held
     against the saturation with ``anti_windup='conditional'``)."""
-    out = controller.control(q, qd, ref, controller.gamma, period)
+    out, successor = controller.sample(q, qd, ref, period)
     cmd = allocate(controller, out, limits, q, split)
-    controller.adapt(out.surface, period, cmd.saturation)
+    controller.adapt(out.surface, period, cmd.saturation, successor)
     return Command(out, cmd.pressures, cmd.clipped, cmd.saturation)
 
 

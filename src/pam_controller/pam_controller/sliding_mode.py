@@ -160,7 +160,7 @@ class SlidingModeController(ABC):
     def _control_floats(self, q: ArrayLike, qd: ArrayLike, ref: Reference, gamma: ArrayLike,
                         dt: float) -> tuple[ControlOutput, FloatArray] | None:
         """(:meth:`control` on the float path, γ + ρ|s|·dt), or None where that path does not apply."""
-        law = self.scalar_law() if np.ndim(q) == 1 and np.ndim(gamma) == 1 else None
+        law = self.scalar_law() if _one_arm(q) and _one_arm(gamma) else None
         if law is None:
             return None
         gamma = np.asarray(gamma, dtype=float)
@@ -194,21 +194,35 @@ class SlidingModeController(ABC):
             return rate
         return np.where(np.asarray(saturation) * np.sign(s) < 0.0, 0.0, rate)
 
-    def adapt(self, s: ArrayLike, dt: float, saturation: ArrayLike | None = None) -> None:
+    def adapt(self, s: ArrayLike, dt: float, saturation: ArrayLike | None = None,
+              successor: FloatArray | None = None) -> None:
         """Advance γ by γ̇·dt (forward Euler over one sample period) for the surface s [rad/s] of
         the output just sent and the per-joint ``saturation`` sign of its command (anti-windup);
-        the same arithmetic as :meth:`step`'s update, so without a hold the same γ bit for bit."""
-        self.gamma = self.gamma + self.gamma_rate(s, saturation) * dt
+        the same arithmetic as :meth:`step`'s update, so without a hold the same γ bit for bit.
+        ``successor``: γ + ρ|s|·dt as :meth:`sample` formed it on the float path (the same
+        arithmetic), taken where anti-windup holds nothing back."""
+        if successor is not None and (saturation is None or self.anti_windup == "none" or not np.asarray(saturation).any()):
+            self.gamma = successor
+        else:
+            self.gamma = self.gamma + self.gamma_rate(s, saturation) * dt
+
+    def sample(self, q: ArrayLike, qd: ArrayLike, ref: Reference, dt: float) -> tuple[ControlOutput, FloatArray | None]:
+        """(:meth:`control` with the current γ, its successor γ + ρ|s|·dt where the float path
+        formed it, else None): the sampled step before the state change (see :meth:`adapt`)."""
+        done = self._control_floats(q, qd, ref, self.gamma, dt)
+        return (self.control_array(q, qd, ref, self.gamma, dt), None) if done is None else done
 
     def step(self, q: ArrayLike, qd: ArrayLike, ref: Reference, dt: float) -> ControlOutput:
         """Sampled-data use: output with the current γ, then advance γ by ρ|s|·dt."""
-        done = self._control_floats(q, qd, ref, self.gamma, dt)
-        if done is None:
-            out = self.control_array(q, qd, ref, self.gamma, dt)
-            self.gamma = self.gamma + self.gamma_rate(out.surface) * dt
-            return out
-        out, self.gamma = done
+        out, successor = self.sample(q, qd, ref, dt)
+        self.adapt(out.surface, dt, None, successor)
         return out
+
+
+def _one_arm(x: ArrayLike) -> bool:
+    """Whether x is one vector (one arm's joints), not a batch: ``np.ndim(x) == 1``, without its
+    call layers for an array."""
+    return x.ndim == 1 if isinstance(x, np.ndarray) else np.ndim(x) == 1
 
 
 def _floats(x: ArrayLike) -> list[float]:
