@@ -37,6 +37,17 @@ def test_sinusoid_derivatives_are_consistent(ref):
     assert_derivatives_consistent(ref, np.linspace(0.0, 10.0, 41))
 
 
+def test_sinusoid_samples_are_the_array_expressions_of_its_parameters():
+    ref = Sinusoid(amplitude=(0.5, 0.3, 0.2), frequency=(1.0, 1.5, 4.0), phase=(0.3, -1.0, 2.0), offset=(0.1, 0.0, -0.2))
+    a, w, phase, offset = ref.amplitude, ref.frequency, ref.phase, ref.offset
+    for t in np.random.default_rng(3).uniform(-20.0, 20.0, 200):
+        r = ref(t)
+        arg = w * t + phase
+        for got, want in zip(r, (offset + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg))):
+            assert got.shape == (3,) and got.dtype == np.float64
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)
+
+
 QUINTIC = QuinticWaypoints(times=[0.5, 1.5, 2.25, 4.0], points=[[0.0, 0.2, -0.1], [0.8, -0.3, 0.0], [0.8, 0.4, 0.5], [-0.2, 0.0, 0.1]])
 
 

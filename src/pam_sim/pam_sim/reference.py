@@ -5,6 +5,7 @@ shape (n,)); the simulator and the trajectory node share them.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol, Sequence
 
@@ -42,12 +43,23 @@ class Sinusoid:
         n = len(np.atleast_1d(self.amplitude))
         for name in ("amplitude", "frequency", "phase", "offset"):
             object.__setattr__(self, name, _vector(name, getattr(self, name), n))
+        # per joint (a, ω, phase, offset) as floats: one sample is a handful of math calls, which
+        # costs a quarter of the numpy expressions on (n,) arrays
+        object.__setattr__(self, "_terms", list(zip(*(getattr(self, name).tolist() for name in (
+            "amplitude", "frequency", "phase", "offset")))))
 
     def __call__(self, t: float) -> Reference:
-        w = self.frequency
-        arg = w * t + self.phase
-        a = self.amplitude
-        return Reference(self.offset + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg))
+        """The sample at t [s]: per joint the expressions offset + a sin(ωt + phase), a ω cos(…),
+        −a ω² sin(…), evaluated left to right as numpy would on the arrays."""
+        q, qd, qdd = [], [], []
+        sin, cos = math.sin, math.cos
+        for a, w, phase, offset in self._terms:
+            arg = w * t + phase
+            s = sin(arg)
+            q.append(offset + a * s)
+            qd.append(a * w * cos(arg))
+            qdd.append(-a * w * w * s)
+        return Reference(np.array(q), np.array(qd), np.array(qdd))
 
 
 @dataclass(frozen=True)
