@@ -155,7 +155,7 @@ class ScalarPlant:
                 raise OutsideScalarPath(f"joint angles {list(x[:self.n])} outside the model's domain")
         f = self._derivative
         lagged = self._lag > 0.0
-        held = self._pressures(x, command)  # without a lag, the pressures of every stage
+        held = None if lagged else self._pressures(x, command)  # without a lag, those of every stage
         dt = period / substeps
         half = 0.5 * dt
         sixth = dt / 6.0
