@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pam_controller import CONTROLLERS, Gains, NominalModel, PressureLimits, Reference, make_controller, muscle_pressures
+from pam_controller.valves import split_floats
 from pam_controller.config import controller_config, read_p0
 from pam_controller.sliding_mode import ANTI_WINDUP, CHATTER_LOOP_GAIN
 from pam_model import PamManipulator, load_config
@@ -429,6 +430,21 @@ def test_valve_clipping_is_reported():
 def test_unlimited_valves_pass_everything_through():
     cmd = muscle_pressures(np.array([-9e5, 9e5]), P0)
     assert cmd.pressures.min() < 0 and not np.any(cmd.clipped)
+
+
+@pytest.mark.parametrize("limits", [PressureLimits(), PressureLimits(0.0, 6e5), PressureLimits(p_min=1e5),
+                                    PressureLimits(p_max=4e5)], ids=["none", "both", "min", "max"])
+def test_the_float_split_of_one_arm_is_muscle_pressures_bit_for_bit(limits):
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        dp = rng.normal(0.0, 3e5, 3)
+        dp[rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0, 2.5e5])
+        p0 = rng.uniform(1e5, 5e5, (3, 2))
+        want = muscle_pressures(dp, p0, limits)
+        pressures, saturation = split_floats(dp.tolist(), p0.ravel().tolist(), limits)
+        got = (np.array(pressures).reshape(3, 2), np.array(saturation))
+        for a, b in zip(got, (want.pressures, want.saturation)):
+            assert np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b))
 
 
 # -- validation -----------------------------------------------------------------------------

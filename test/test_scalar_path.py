@@ -198,3 +198,28 @@ def test_single_run_matches_a_batch_of_one(config, mode, scheme):
     for name in ("q", "qd", "gamma", "p_applied"):
         np.testing.assert_allclose(getattr(single, name), getattr(one, name), rtol=tol,
                                    atol=tol * np.max(np.abs(getattr(one, name))))
+
+
+@FAST
+@given(config=st.sampled_from(["paper.yaml", "three_link.yaml"]), kind=st.sampled_from(["afftsmc", "abftsmc"]),
+       anti_windup=st.sampled_from(["none", "conditional"]), p_max=st.sampled_from([None, 4e5, 8e5]), data=st.data())
+def test_continuous_right_hand_side_on_floats_matches_numpy(config, kind, anti_windup, p_max, data):
+    """The continuous scheme's float right-hand side (law, P0 ± ΔP clipped, plant derivative,
+    γ̇ with anti-windup) against evaluate() + gamma_rate() + Plant.derivative on arrays."""
+    from pam_controller.valves import PressureLimits
+    from pam_sim.simulate import SYMMETRIC, _continuous_rhs
+
+    sc = load_scenario(CONFIG / config).replace(kind=kind)
+    plant, ctrl = sc.build_plant(), sc.build_controller()
+    ctrl.anti_windup = anti_windup
+    limits = PressureLimits(None if p_max is None else 0.0, p_max)
+    n = sc.dof
+    x0 = plant.initial_state(sc.q0, sc.qd0, ctrl.model.p0)
+    ctrl.gamma = ctrl.initial_gamma().copy()
+    rhs = _continuous_rhs(plant, ctrl, sc.reference, x0, limits, SYMMETRIC)
+    t = data.draw(st.floats(0.0, 10.0))
+    x = x0 + np.concatenate([vec(data, n, -0.05, 0.05), vec(data, n, -2.0, 2.0)])
+    gamma = vec(data, n, 0.0, 50.0)
+    cmd = evaluate(ctrl, x[:n], x[n:], sc.reference(t), gamma, limits)
+    want = np.concatenate([plant.derivative(t, x, cmd.pressures), ctrl.gamma_rate(cmd.output.surface, cmd.saturation)])
+    close(rhs(t, np.concatenate([x, gamma])), want)

@@ -44,6 +44,7 @@ class ScalarLaw:
         self._joints = [(c1, c2, k1, k2, k, phi_c, rho, c1 * k1, k1 - 1.0, 0.5 * (k2 - 1.0), e_reg * e_reg)
                         for c1, c2, k1, k2, k, phi_c, e_reg, rho in zip(*(per_joint[name] for name in (
                             "c1", "c2", "k1", "k2", "k", "phi_c", "e_reg", "rho")))]
+        self._rho = per_joint["rho"]
         self._backstepping = backstepping
         self._fast = fast
 
@@ -60,6 +61,15 @@ class ScalarLaw:
             for name in ("c1", "c2", "k1", "k2", "k", "rho", "phi_c", "e_reg"))
         manipulator = None if batched else ScalarManipulator.build(model.manipulator)
         return None if manipulator is None else cls(model, manipulator, gains, backstepping, fast)
+
+    def gamma_rate(self, surface: Sequence[float], saturation: Sequence[float], conditional: bool) -> list[float]:
+        """γ̇ = ρ|s| [rad/s³] per joint (as :meth:`SlidingModeController.gamma_rate`); with
+        ``conditional`` anti-windup 0 where the ``saturation`` sign opposes sign(s)."""
+        rates = []
+        for rho, s, sat in zip(self._rho, surface, saturation):
+            sign = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else s)
+            rates.append(0.0 if conditional and sat * sign < 0.0 else rho * abs(s))
+        return rates
 
     def control(self, q: Sequence[float], qd: Sequence[float], ref_q: Sequence[float], ref_qd: Sequence[float],
                 ref_qdd: Sequence[float], gamma: Sequence[float], dt: float = 0.0) -> ScalarOutput:

@@ -23,7 +23,7 @@ import numpy as np
 from pam_controller.allocation import PressureSplit
 from pam_controller.command import SYMMETRIC, Command, command, evaluate
 from pam_controller.sliding_mode import ControlOutput, Reference, SlidingModeController
-from pam_controller.valves import PressureLimits
+from pam_controller.valves import PressureLimits, split_floats
 
 from pam_sim.plant import Plant
 from pam_sim.reference import ReferenceTrajectory
@@ -247,8 +247,24 @@ def _continuous_rhs(plant: Plant, controller: SlidingModeController, reference: 
     shape, nx = x0.shape, x0.size
     n = plant.n
     scalar = plant.scalar if x0.ndim == 1 else None
+    law = controller.scalar_law() if scalar is not None and split.kind == "symmetric" else None
+    p0 = controller.model.p0.ravel().tolist()
+    conditional = controller.anti_windup != "none"
+
+    def floats(t: float, y: list[float]) -> list[float]:
+        """The right-hand side on the float path: law, split, plant derivative and γ̇ on lists."""
+        x = y[:nx]
+        ref = reference(t)
+        out = law.control(x[:n], x[n:2 * n], ref.q.tolist(), ref.qd.tolist(), ref.qdd.tolist(), y[nx:])
+        pressures, saturation = split_floats(out.dp, p0, limits)
+        return scalar.derivative(t, x, pressures) + law.gamma_rate(out.surface, saturation, conditional)
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        if law is not None:
+            try:
+                return np.array(floats(t, y.tolist()))
+            except ArithmeticError:  # a state the float path declines: the numpy path answers
+                pass
         x = y[:nx].reshape(shape)
         gamma = y[nx:].reshape(controller.gamma.shape)
         cmd = evaluate(controller, x[..., :n], x[..., n:2 * n], reference(t), gamma, limits, split)
