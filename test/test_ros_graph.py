@@ -587,27 +587,33 @@ def test_valve_driver_applies_guarded_commands_through_its_backend(graph, probe)
     target = np.array([[4e5, 2e5], [3.5e5, 1e9]])
     expected = np.clip(target, p["p_min_pa"], p["p_max_pa"])
 
-    def command_for(seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+    def command_until(done, timeout):
+        """Publish the target every 20 ms until ``done()`` or ``timeout`` [s]; whether it came.
+        Judged by what the driver reports, not by a window: a loaded machine only delays it."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not done():
             pub.publish(pack_pressures(target))
             probe.spin_for(0.02)
+        return done()
 
     def latest():
         return unpack_pressures(measured[-1][1], 2) if measured else None
 
+    def reached():
+        return measured and np.allclose(latest(), expected, rtol=1e-3)  # the clipped target, after the lag
+
     assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and measured, START_TIMEOUT_S)
-    command_for(0.5)
-    np.testing.assert_allclose(latest(), expected, rtol=1e-3)  # 0.5 s = 25 lags
+    assert command_until(reached, START_TIMEOUT_S), f"applied {latest()}, expected {expected}"
     t_stop = time.monotonic()
-    assert probe.spin_until(lambda: np.all(latest() < 1e3), watchdog + 20 * lag + 0.2)  # vented
+    assert probe.spin_until(lambda: np.all(latest() < 1e3), START_TIMEOUT_S)  # vented when commands stop ...
     assert time.monotonic() - t_stop > watchdog - 0.05  # ... not before the watchdog expired
     assert probe.call("/valve_driver/estop").success
-    command_for(0.5)
-    assert np.all(latest() < 1e3), "commands applied during the e-stop"
+    during = len(measured)
+    command_until(lambda: len(measured) >= during + 50, START_TIMEOUT_S)  # 50 reports while commanded
+    assert len(measured) >= during + 50
+    assert all(np.all(unpack_pressures(m, 2) < 1e3) for _, m in measured[during:]), "commands applied during the e-stop"
     assert probe.call("/valve_driver/reset").success
-    command_for(0.5)
-    np.testing.assert_allclose(latest(), expected, rtol=1e-3)
+    assert command_until(reached, START_TIMEOUT_S), f"after reset: applied {latest()}, expected {expected}"
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=10) == 0
 

@@ -130,7 +130,7 @@ CMD = np.array([[4e5, 2e5], [3e5, 1e5]])
 FAULTS = {
     # name: (backend, injection, channels that must end vented, what vents them)
     "modbus peer gone": ("modbus", lambda p: p.vanish(), range(4), "coupler watchdog"),
-    "modbus timeout": ("modbus", lambda p: p.set("stall_s", 2.0), range(4), "unconfirmed vent"),
+    "modbus timeout": ("modbus", lambda p: p.set("stall_s", 4.0), range(4), "unconfirmed vent"),
     "modbus stuck valve": ("modbus", lambda p: p.get("bank.fail", 0, "stuck"), range(1, 4), "driver"),
     "serial peer gone": ("serial", lambda p: p.vanish(), range(4), "board watchdog"),
     "serial timeout": ("serial", lambda p: p.set("silent", True), range(4), "unconfirmed vent"),
@@ -140,7 +140,7 @@ FAULTS = {
 }
 """A device watchdog vents when the link is gone; after a timeout the driver's vent is written
 but not confirmed (the device applies it, its answer does not come in time)."""
-DEVICE_WATCHDOG_MS = 1000
+DEVICE_WATCHDOG_MS = 2000
 """Coupler / board watchdog of the fault tests (generous: a loaded machine's late ticks)."""
 
 
@@ -149,8 +149,9 @@ def test_a_fault_latches_the_estop_vents_reports_error_and_exits_1(fault, graph,
     kind, inject, vented, by = FAULTS[fault]
     peer = PeerProcess(kind, 2, lag_s=LAG_S, **({"watchdog_ms": DEVICE_WATCHDOG_MS} if kind == "serial" else {}))
     try:
-        # a 0.25 s answer timeout: generous for a loaded machine
-        valves = {**peer.valves_config(timeout_s=0.25), "feedback_tolerance_pa": 1e5, "feedback_timeout_s": 0.3}
+        # a 1 s answer timeout and feedback window: at load 20 answers later than 0.25 s faulted the
+        # driver before the injection (a timeout, then pymodbus's transaction-id mismatch)
+        valves = {**peer.valves_config(timeout_s=1.0), "feedback_tolerance_pa": 1e5, "feedback_timeout_s": 1.0}
         if kind == "modbus":
             valves["modbus"]["watchdog"] = {"address": 200, "value": DEVICE_WATCHDOG_MS}
         config = write_config(tmp_path, PAPER, valves)
@@ -179,7 +180,7 @@ def test_a_fault_latches_the_estop_vents_reports_error_and_exits_1(fault, graph,
         assert "BackendFault" in message
         text = graph.output("valve_driver")
         assert "e-stop latched" in text and ("could not vent" in text) == (by != "driver"), text
-        assert probe.spin_until(lambda: not np.any(peer.get("bank.setpoints")[list(vented)]), 5.0), (
+        assert probe.spin_until(lambda: not np.any(peer.get("bank.setpoints")[list(vented)]), 10.0), (
             f"{fault}: channels {list(vented)} not vented by the {by}: {peer.get('bank.setpoints')}")
         print(f"{fault}: ERROR {1e3 * (t_error - t_inject):.0f} ms, exit {1e3 * (t_exit - t_inject):.0f} ms "
               f"after injection (this process's view); vented by the {by}: {message[:90]}")
