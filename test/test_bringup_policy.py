@@ -6,7 +6,7 @@ import subprocess
 import sys
 import threading
 
-from pam_sim.graph.bringup import supervise
+from pam_sim.graph.bringup import LOCKSTEP_WATCHDOG_S, graph_overrides, node_commands, supervise
 
 
 def stand_in(code, after=None):
@@ -55,3 +55,18 @@ def test_an_invalid_configuration_or_the_simulator_itself_ends_the_graph_at_once
         assert supervise(procs, None) == 1
     finally:
         stop(procs)
+
+
+def test_in_lockstep_the_controller_waits_for_a_late_plan_longer_than_the_simulator_waits_for_it():
+    # a hold (no desired sample within trajectory_wait_s) changes a lockstep run; it must come
+    # after the simulator's watchdog trip, which reports the run as no longer deterministic
+    for given in (None, 0.5, 12.0):
+        extra = graph_overrides("lockstep", given)
+        watchdog = extra["sim_node"]["watchdog_timeout_s"]
+        assert watchdog == (LOCKSTEP_WATCHDOG_S if given is None else given)
+        assert extra["controller_node"]["trajectory_wait_s"] > watchdog
+        argv = {c.name: c.argv for c in node_commands(__file__, "lockstep", 1.0, extra)}
+        assert f"trajectory_wait_s:={extra['controller_node']['trajectory_wait_s']!r}" in argv["controller_node"]
+    # realtime keeps the configuration's timeout and the node's own wait
+    assert graph_overrides("realtime", None) == {}
+    assert graph_overrides("realtime", 0.3) == {"sim_node": {"watchdog_timeout_s": 0.3}}

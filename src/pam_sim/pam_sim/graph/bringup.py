@@ -23,7 +23,11 @@ Lockstep watchdog: in lockstep the simulator gets ``watchdog_timeout_s`` =
 clock and a trip makes the simulator advance by itself, which changes the run; a timeout
 far above any scheduling delay of a loaded machine keeps ``pam-arm up`` runs reproducible
 (a trip is still reported loudly by the simulator: ERROR log, WARN diagnostics,
-"NOT deterministic" in its final line). Realtime keeps the configuration's timeout.
+"NOT deterministic" in its final line). The controller then waits for a late desired sample
+:data:`LOCKSTEP_PLAN_WAIT_FACTOR` times as long (``trajectory_wait_s``, node default 2 s)
+before it holds position: a hold also changes the run, and a plan that late trips the
+simulator's watchdog first, so the run says it is no longer deterministic instead of
+differing silently. Realtime keeps the configuration's timeout and the node's wait.
 
 When a node dies (policy): the node that applies pressures (:data:`PRESSURE_NODES`)
 is never stopped because another node died. If the controller or trajectory node exits
@@ -60,6 +64,8 @@ STOP_TIMEOUT_S: Final[float] = 5.0
 POLL_S: Final[float] = 0.1
 LOCKSTEP_WATCHDOG_S: Final[float] = 5.0
 """Simulator watchdog [s] of ``pam-arm up --mode lockstep`` (wall clock; see the module docstring)."""
+LOCKSTEP_PLAN_WAIT_FACTOR: Final[float] = 2.0
+"""In lockstep the controller's ``trajectory_wait_s`` is this times the simulator's watchdog."""
 PRESSURE_NODES: Final = ("sim_node", "valve_driver")
 """Nodes that apply pressures: never stopped because another node died."""
 
@@ -234,14 +240,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "in lockstep, which keeps runs reproducible; the configuration's in realtime)")
 
 
+def graph_overrides(mode: str, watchdog_s: float | None) -> dict[str, dict[str, Any]]:
+    """Per-node parameters ``pam-arm up`` sets: the simulator's ``watchdog_timeout_s`` [s]
+    (``watchdog_s``, in lockstep :data:`LOCKSTEP_WATCHDOG_S` by default) and, in lockstep, the
+    controller's ``trajectory_wait_s`` (see the module docstring)."""
+    if mode == "lockstep":
+        watchdog_s = LOCKSTEP_WATCHDOG_S if watchdog_s is None else watchdog_s
+        return {"sim_node": {"watchdog_timeout_s": watchdog_s},
+                "controller_node": {"trajectory_wait_s": LOCKSTEP_PLAN_WAIT_FACTOR * watchdog_s}}
+    return {} if watchdog_s is None else {"sim_node": {"watchdog_timeout_s": watchdog_s}}
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the graph, supervise it, stop it; see the module docstring for exit codes."""
     config = (args.config or default_config_path()).resolve()
     scenario = load_scenario(config)  # fail fast on an invalid file (ConfigError -> exit 2)
     env = node_environment()
-    watchdog = args.watchdog if args.watchdog is not None else (
-        LOCKSTEP_WATCHDOG_S if args.mode == "lockstep" else None)
-    extra = {} if watchdog is None else {"sim_node": {"watchdog_timeout_s": watchdog}}
+    extra = graph_overrides(args.mode, args.watchdog)
     procs: dict[str, subprocess.Popen[Any]] = {}
     failures: list[int] = []
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
