@@ -10,6 +10,7 @@ src/*/test in the same process, so they get this environment too (not the fixtur
 """
 import importlib
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,13 @@ settings.register_profile("mutation", deadline=None, max_examples=20, database=N
 settings.load_profile("pam_arm")
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+# A suite started in the background of a non-interactive shell (a CI step, `cmd &`) inherits
+# SIGINT ignored, and so would every process it starts (an ignored signal survives exec): the
+# tests that Ctrl-C a CLI would see their SIGINT ignored and the CLI run to its end. Give the
+# children what a terminal's foreground job has.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 for _var in ('ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER'):  # both reach past loopback
     os.environ.pop(_var, None)
 
