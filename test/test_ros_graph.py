@@ -535,8 +535,18 @@ def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limi
                 for kv in st.values if kv.key == "rejected"]
     assert probe.spin_until(lambda: any(n > 0 for n in sim_rejections()), START_TIMEOUT_S), sim_rejections()
     assert "pressure command: pressure array" in graph.output("sim_node"), graph.output("sim_node")[-800:]
-    assert "joint_states ignored" in graph.output("controller_node")
-    assert "desired_trajectory ignored" in graph.output("controller_node")
+    # the controller's state reader keeps only the newest sample (depth 1): a bad state that a good
+    # one from the simulator replaced before a loaded controller took it is never seen, so a bad
+    # state is sent until one is (bounded), and it must be refused with a warning, not used
+    for (pub, messages), text in ((barrage[1], "joint_states ignored"), (barrage[2], "desired_trajectory ignored")):
+        end = time.monotonic() + START_TIMEOUT_S
+        i = 0
+        while text not in graph.output("controller_node") and time.monotonic() < end:
+            pub.publish(messages[i % len(messages)])
+            i += 1
+            probe.spin_for(0.05)
+        assert text in graph.output("controller_node"), graph.output("controller_node")[-800:]
+    assert graph.alive("controller_node"), graph.output("controller_node")[-800:]
 
 
 INVALID_STARTS = [
