@@ -39,6 +39,15 @@ def test_time_round_trip_within_float_resolution(sec: int, nanosec: int) -> None
     assert 0 <= back.nanosec < 1_000_000_000
 
 
+def test_the_largest_stamp_survives_its_float_and_one_beyond_it_is_refused() -> None:
+    # 2^31 - 1 s + 999,999,999 ns has no float64 of its own: it rounds to 2^31 s, outside int32
+    # (hypothesis found sec = 2^31 - 1, nanosec = 999,999,881 refused)
+    top = layout.seconds_to_time(layout.time_to_seconds(Time(sec=2**31 - 1, nanosec=999_999_999)))
+    assert (top.sec, top.nanosec) == (2**31 - 1, 999_999_999)
+    with pytest.raises(layout.MessageError, match="int32"):
+        layout.seconds_to_time(math.nextafter(2.0**31, math.inf))
+
+
 @given(st.floats(-1e6, 1e6, allow_nan=False))
 def test_duration_round_trip_and_normalised(seconds: float) -> None:
     d = layout.seconds_to_duration(seconds)

@@ -127,11 +127,17 @@ def duration_to_seconds(duration: Any) -> float:
     return time_to_seconds(duration)
 
 
+_MAX_NS = _INT32_MAX * _NS_PER_S + _NS_PER_S - 1
+"""The largest stamp [ns] the message fields hold: 2^31 − 1 s + 999,999,999 ns."""
+
+
 def _split_seconds(seconds: float, what: str) -> tuple[int, int]:
     """Split float seconds into (sec, nanosec) with 0 <= nanosec < 1e9 (floor semantics)."""
     if not math.isfinite(seconds):
         raise MessageError(f"{what} must be finite, got {seconds!r}")
     total_ns = round(seconds * _NS_PER_S)
+    if total_ns > _MAX_NS and (seconds - math.ulp(seconds)) * _NS_PER_S < _MAX_NS:
+        total_ns = _MAX_NS  # the float nearest the largest stamp (2^31 s − 1 ns rounds up to 2^31 s)
     sec, nanosec = divmod(total_ns, _NS_PER_S)
     if not _INT32_MIN <= sec <= _INT32_MAX:
         raise MessageError(f"{what} {seconds!r} s does not fit the int32 seconds field")
