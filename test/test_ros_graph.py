@@ -319,8 +319,10 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe):
     # from 3 s after the first command on. Measured here: rms 0.02-0.06 rad, peak 0.05-0.11
     # rad at the config's 1-2 rad/s; a loaded machine's late ticks once gave 0.08 rms / 0.49 peak
     # on joint 2. The reference is therefore slowed to 0.5 rad/s (the delay-induced error scales
-    # with the speed), and the bounds (rms 0.08 rad, peak 0.25 rad, for amplitudes of 0.3-0.5 rad)
-    # still fail an arm that does not track (its rms error would be ~0.2-0.35 rad).
+    # with the speed). Beside a CPU hog with no period lost, joint 2 once reached rms 0.088 rad /
+    # peak 0.33 rad (a late tick's command is applied one period later), so the bounds are rms
+    # 0.12 rad and peak 0.5 rad for amplitudes of 0.3-0.5 rad: the rms still fails an arm that
+    # does not track (its rms error would be ~0.2-0.35 rad).
     duration, rate, settle = 8.0, 200.0, 3.0
     config = str(THREE_LINK)
     names = node_parameters(config)["joint_names"]
@@ -352,7 +354,7 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe):
     rms, peak = np.sqrt(np.mean(error**2, axis=0)), np.abs(error).max(axis=0)
     print(f"realtime {rate:g} Hz, {judged.sum()} states from {settle:g} s after the first command: "
           f"rms e = {rms}, max |e| = {peak} rad")
-    assert np.all(rms < 0.08) and np.all(peak < 0.25), (
+    assert np.all(rms < 0.12) and np.all(peak < 0.5), (
         f"realtime tracking error rms {rms}, max {peak} rad\n{graph.output('sim_node')[-600:]}")
 
 
