@@ -35,6 +35,7 @@ from pam_interfaces.node_support import config_defaults  # noqa: E402
 from pam_interfaces.qos import qos_for  # noqa: E402
 from pam_interfaces.trajectory_buffer import TrajectoryBuffer  # noqa: E402
 from pam_sim.graph.bringup import node_command, node_environment, stop_all  # noqa: E402
+from pam_sim.graph.api import take_queued  # noqa: E402
 from pam_sim.metrics import ise_deg2s  # noqa: E402
 from pam_sim.scenario import load_scenario  # noqa: E402
 
@@ -85,9 +86,7 @@ class Probe:
         writer's 1000-sample history before it was repaired (one run lost 40 % of each topic).
         Drained, the probe fell 1.5-2.3 s behind in the same runs."""
         for sub, out in self._recordings:
-            with sub.handle:
-                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                    out.append((time.monotonic(), taken[0]))
+            take_queued(sub, lambda msg, out=out: out.append((time.monotonic(), msg)))
 
     def publisher(self, msg_type, topic):
         return self.node.create_publisher(msg_type, topic, qos_for(topic).to_rclpy())

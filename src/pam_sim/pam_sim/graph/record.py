@@ -36,7 +36,7 @@ from pam_interfaces.qos import compatible, describe_offers
 from pam_interfaces.topics import suite_topic
 
 from pam_sim.bags.writer import STORAGES, BagWriter, RecordError, TopicRecord
-from pam_sim.graph.api import StopFlag, adapted_qos, drain, message_class, offered_profiles, topic_types
+from pam_sim.graph.api import StopFlag, adapted_qos, drain, message_class, offered_profiles, take_queued, topic_types
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rclpy.qos import QoSProfile
@@ -146,16 +146,9 @@ class Recorder:
         return on_message
 
     def take_queued(self) -> None:
-        """Write every message already queued on the subscriptions.
-
-        rclpy's executor takes one message per ready subscription per wait (0.4–1.2 ms a message
-        on a loaded 2-core machine); taking each queue in a loop costs a tenth of that, so a
-        recorder that fell behind busy writers catches up before their history (1000 samples)
-        moves past what it has not yet acknowledged (docs/recording.md)."""
+        """Write every message already queued on the subscriptions (:func:`~pam_sim.graph.api.take_queued`)."""
         for _, sub in self.subscriptions.values():
-            with sub.handle:
-                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                    sub.callback(taken[0])
+            take_queued(sub, sub.callback)
 
     @property
     def missing(self) -> list[str]:
