@@ -318,6 +318,24 @@ def test_a_batch_of_p0_equals_separate_models(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_one_state_broadcasts_against_a_batch_of_gamma(model, kind):
+    # arrays broadcast over leading batch axes: one (n,) state against a (B, n) γ gives B rows
+    # (through control's dispatch to the numpy path), each the one-arm answer (float path) for
+    # its own γ, every field widened to (B, n)
+    ctrl = make_controller(kind, model)
+    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
+    q, qd = np.array([0.3, 0.2]), np.array([0.0, 0.1])
+    gammas = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 60.0]])
+    out = ctrl.control(q, qd, ref, gammas, 1e-3)
+    for i, gamma in enumerate(gammas):
+        one = ctrl.control(q, qd, ref, gamma, 1e-3)
+        for field in dataclasses.fields(out):
+            assert getattr(out, field.name).shape == (3, 2)
+            assert getattr(out, field.name)[i] == pytest.approx(getattr(one, field.name), rel=1e-12)
+    assert len({tuple(row) for row in out.dp}) == 3  # γ reaches the answer
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_a_batch_of_one_p0_keeps_its_batch_axis(kind):
     batch = make_controller(kind, NominalModel(PamManipulator.paper(), P0[None]))
     one = make_controller(kind, NominalModel(PamManipulator.paper(), P0))

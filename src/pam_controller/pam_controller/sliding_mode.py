@@ -184,7 +184,8 @@ class SlidingModeController(ABC):
         accel = self.acceleration(e, ed, s, ref, gamma)
         dp = self.model.pressure_for_acceleration(q, qd, accel)
         loop = dt * (self.gains.k + gamma / self.gains.phi_c)
-        return ControlOutput(dp, e, s, gamma, np.broadcast_to(loop, np.shape(s)))
+        shape = np.shape(dp)  # the broadcast of the state's and γ's batch axes
+        return ControlOutput(dp, *(np.broadcast_to(a, shape) for a in (e, s, gamma, loop)))
 
     def gamma_rate(self, s: ArrayLike, saturation: ArrayLike | None = None) -> FloatArray:
         """γ̇ = ρ|s| (eq 47) [rad/s³]; with ``anti_windup='conditional'`` 0 where the per-joint
