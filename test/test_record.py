@@ -277,3 +277,18 @@ def test_unusable_output_paths_are_clear_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cannot create bag" in err and "Not a directory" in err
     assert cli.main(["record", "-o", str(tmp_path / "b"), "--duration", "0"]) == 2
+
+
+@pytest.mark.parametrize("numbers, publishers, lost", [
+    ([1, 2, 3, 4], 1, [0, 0, 0, 0]),          # in order
+    ([7, 8, 11, 12], 1, [0, 0, 2, 0]),        # joined late at 7 (not a loss), then 9 and 10 missing
+    ([5, 6, 1, 2, 4], 1, [0, 0, 0, 0, 1]),    # a restarted writer starts again at 1: not a loss
+    ([1, 2, 5], 2, [0, 0, 0]),                # two writers interleave their numbers: not judged
+    ([1, None, 3], 1, [0, 0, 0]),             # an RMW without numbers: nothing known
+])
+def test_sequence_gaps_count_what_one_publisher_sent_and_the_recorder_never_got(numbers, publishers, lost):
+    from pam_sim.graph.record import SequenceGaps
+
+    gaps = SequenceGaps()
+    assert [gaps.lost(n, lambda: publishers) for n in numbers] == lost
+

@@ -141,8 +141,8 @@ def _publish(pub, first, count):
 
 
 def _record_across_a_stall(node, bag, spec):
-    """Numbers of the states in a bag recorded from a writer of QoS ``spec`` while the recorder was
-    stopped for STOPPED_SAMPLES of them, in bag order."""
+    """(Numbers of the states in a bag recorded from a writer of QoS ``spec`` while the recorder was
+    stopped for STOPPED_SAMPLES of them, in bag order; the recorder's exit code and stderr)."""
     from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
 
@@ -161,7 +161,6 @@ def _record_across_a_stall(node, bag, spec):
         assert pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)), "the recorder did not catch up"
         rec.send_signal(signal.SIGINT)
         _, err = rec.communicate(timeout=60)
-        assert rec.returncode == 0, err
     finally:
         if rec.poll() is None:
             rec.kill()
@@ -169,13 +168,21 @@ def _record_across_a_stall(node, bag, spec):
         node.destroy_publisher(pub)
     ts = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
-        return [int(ts.deserialize_cdr(raw, c.msgtype).position[0]) for c, _, raw in reader.messages()]
+        numbers = [int(ts.deserialize_cdr(raw, c.msgtype).position[0]) for c, _, raw in reader.messages()]
+    return numbers, rec.returncode, err
 
 
 def test_a_stall_longer_than_the_transport_holds_is_repaired_from_the_publishers_history(tmp_path, node):
     sent = BEFORE_SAMPLES + STOPPED_SAMPLES
-    shallow = _record_across_a_stall(node, tmp_path / "depth1", dataclasses.replace(qos.CONTROL_QOS, depth=1))
-    got = _record_across_a_stall(node, tmp_path / "contract", qos.publisher_qos(topics.JOINT_STATES))
+    shallow, code, err = _record_across_a_stall(node, tmp_path / "depth1", dataclasses.replace(qos.CONTROL_QOS, depth=1))
+    # what the depth-1 writer dropped is not lost silently: the recorder counts it and fails. The
+    # count comes from gaps in the writer's sequence numbers, so it can only be a lower bound
+    # (nothing shows a loss after the last message that arrives); exact in 3 of 4 runs here
+    counted = re.search(rf"never received: /{topics.JOINT_STATES}: (\d+);", err)
+    assert code == 1 and counted, err
+    assert 0 < int(counted[1]) <= sent - len(shallow), err
+    got, code, err = _record_across_a_stall(node, tmp_path / "contract", qos.publisher_qos(topics.JOINT_STATES))
+    assert code == 0 and "lost" not in err, err
     print(f"recorder stopped for {STOPPED_SAMPLES} of {sent} states at {RATE_HZ:g} Hz: depth-1 writer "
           f"{len(shallow)} recorded, contract writer (depth {qos.CONTROL_PUBLISHER_DEPTH}) {len(got)}")
     assert shallow == sorted(shallow) and len(shallow) < sent, (

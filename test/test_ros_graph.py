@@ -86,7 +86,7 @@ class Probe:
         writer's 1000-sample history before it was repaired (one run lost 40 % of each topic).
         Drained, the probe fell 1.5-2.3 s behind in the same runs."""
         for sub, out in self._recordings:
-            take_queued(sub, lambda msg, out=out: out.append((time.monotonic(), msg)))
+            take_queued(sub, lambda msg, _info, out=out: out.append((time.monotonic(), msg)))
 
     def publisher(self, msg_type, topic):
         return self.node.create_publisher(msg_type, topic, qos_for(topic).to_rclpy())

@@ -82,12 +82,14 @@ class SpaceGuard:
 
 @dataclass
 class TopicRecord:
-    """One recorded topic: its bag connection and how many messages it got."""
+    """One recorded topic: its bag connection, how many messages it got and how many it knows
+    were published but never arrived (``lost``)."""
 
     name: str
     type_name: str
     connection: Any
     count: int = 0
+    lost: int = 0
 
 
 class BagWriter:

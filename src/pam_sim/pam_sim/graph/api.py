@@ -77,15 +77,16 @@ def drain(executor: Any, count: Callable[[], int], after_spin: Callable[[], None
         idle = idle + 1 if count() == before else 0
 
 
-def take_queued(subscription: Any, on_message: Callable[[Any], None]) -> None:
-    """Hand every message already queued on an rclpy ``subscription`` to ``on_message``.
+def take_queued(subscription: Any, on_message: Callable[[Any, dict[str, Any]], None]) -> None:
+    """Hand every message already queued on an rclpy ``subscription`` to ``on_message(message,
+    info)`` (info: rclpy's message-info dict, as a two-argument subscription callback gets it).
 
     rclpy's executor takes one message per ready subscription per wait (0.4–1.2 ms a message on
     a loaded 2-core machine); taking the queue in a loop costs a tenth of that, so a reader
     behind busy writers catches up before their history moves past it (docs/recording.md)."""
     with subscription.handle:
         while (taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)) is not None:
-            on_message(taken[0])
+            on_message(*taken)
 
 
 class StopFlag:

@@ -13,6 +13,12 @@ Crash safety: the bag writer checkpoints at most every ``CHECKPOINT_S`` (0.5 s) 
 time (:mod:`pam_sim.bags.writer`), so after a SIGKILL or power loss the bag holds every message
 received up to the last checkpoint; ``pam-arm bag recover BAG`` makes it readable.
 
+Loss: DDS numbers each publisher's messages 1, 2, 3, … A gap in those numbers between two
+messages of a topic's only publisher means messages that never reached the recorder (it fell
+further behind than the publisher's history holds): the recorder warns at once, counts them per
+topic (:class:`SequenceGaps`; a lower bound, since a loss after the last message that arrives
+leaves no gap) and ``pam-arm record`` exits with status 1 naming them.
+
 Space: before the disk or the file-size limit (``RLIMIT_FSIZE``) runs out, the recorder stops,
 closes the bag (complete and readable, with what it holds) and exits with status 1 and a
 message saying so. See ``docs/recording.md``.
@@ -55,6 +61,24 @@ FIRST_MESSAGE_LOG = "record: recording"
 
 
 @dataclass
+class SequenceGaps:
+    """Messages lost between one topic's publisher and the recorder, from the gaps in the
+    publication sequence numbers (each DDS writer numbers its messages 1, 2, 3, …)."""
+
+    last: Optional[int] = None
+
+    def lost(self, seq: Optional[int], publishers: Callable[[], int]) -> int:
+        """Messages missing just before the one numbered ``seq``: 0 when it follows the last
+        one, for the first message, for an unknown number (None), for a lower number (a new
+        writer: a restart) and when the topic has other than one publisher (``publishers()``,
+        asked only on a gap: the numbers of several writers interleave)."""
+        prev, self.last = self.last, seq
+        if seq is None or prev is None or seq <= prev + 1:
+            return 0
+        return seq - prev - 1 if publishers() == 1 else 0
+
+
+@dataclass
 class Recorder:
     """Subscribes (raw) to the wanted topics and writes what arrives to a bag.
 
@@ -81,6 +105,7 @@ class Recorder:
     log: Callable[[str], None]
     subscriptions: dict[str, tuple[str, Any]] = field(default_factory=dict)
     warned: set[str] = field(default_factory=set)
+    sequences: dict[str, SequenceGaps] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.resolved = list(dict.fromkeys(self.node.resolve_topic_name(name) for name in self.wanted))
@@ -125,10 +150,11 @@ class Recorder:
             except LookupError as exc:
                 self._warn_once(name, f"skipping {name}: {exc}")
 
-    def _writer_for(self, name: str, type_name: str) -> Callable[[bytes], None]:
+    def _writer_for(self, name: str, type_name: str) -> Callable[[bytes, dict[str, Any]], None]:
         record: Optional[TopicRecord] = None
+        sequence = self.sequences.setdefault(name, SequenceGaps())
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             nonlocal record
             if record is None:
                 offers = offered_profiles(self.node, name)
@@ -141,6 +167,12 @@ class Recorder:
                     self._warn_once(name, f"skipping {name}: {exc}")
                     return
                 self.log(f"{FIRST_MESSAGE_LOG} {name}")
+            gap = sequence.lost(info.get("publication_sequence_number"), lambda: self.node.count_publishers(name))
+            if gap:
+                record.lost += gap
+                self._warn_once(f"lost {name}", f"{name}: {gap} message(s) lost before reaching the recorder "
+                                                "(a gap in the publisher's sequence numbers: the recorder fell "
+                                                "further behind than the publisher's history); every loss is counted")
             self.bag.write(record, time.time_ns(), data)
 
         return on_message
@@ -243,7 +275,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Record; 0 on a clean stop, 1 if the bag could not be written or space ran out."""
+    """Record; 0 on a clean stop, 1 if the bag could not be written, space ran out or messages were lost."""
     if args.duration is not None and not 0 < args.duration < math.inf:
         print(f"pam-arm record: --duration must be a finite number > 0 s, got {args.duration}", file=sys.stderr)
         return 2
@@ -252,10 +284,18 @@ def run(args: argparse.Namespace) -> int:
     except RecordError as exc:
         print(f"pam-arm record: error: {exc}", file=sys.stderr)
         return 1
-    counts = ", ".join(f"{t.name}: {t.count}" for t in bag.topics.values()) or "no topics"
+    counts = ", ".join(f"{t.name}: {t.count}" + (f" ({t.lost} lost)" if t.lost else "")
+                       for t in bag.topics.values()) or "no topics"
     print(f"record: closed {bag.path}: {bag.message_count} messages ({counts})", file=sys.stderr)
+    failed = False
+    lost = {t.name: t.lost for t in bag.topics.values() if t.lost}
+    if lost:
+        print(f"pam-arm record: error: messages published but never received: "
+              f"{', '.join(f'{n}: {k}' for n, k in lost.items())}; the bag holds every message that arrived",
+              file=sys.stderr)
+        failed = True
     if bag.stop_reason is not None:
         print(f"pam-arm record: error: stopped early because {bag.stop_reason}; the bag is complete "
               f"and holds every message received until then", file=sys.stderr)
-        return 1
-    return 0
+        failed = True
+    return 1 if failed else 0
