@@ -15,6 +15,16 @@ run (a bounded process tends to 0 MB/min there). The recorder's bag size is prin
 its RSS, so that a recorder that keeps its messages in memory shows up as growth that
 follows the bag.
 
+Beside the RSS figures it prints, from the nodes' last ``/diagnostics``, the simulator's lost
+periods and the controller's states handled and ``lookahead_s`` (newest buffered desired sample
+minus the newest state stamp). A simulator that loses periods falls behind the wall clock while
+the trajectory node keeps streaming on it, so the controller must buffer every sample between
+the arm's time and the stream's end: (1 + 3n) doubles per sample, 56 B for 2 joints, i.e. 56 kB
+per second of lag at 1 kHz, plus the heap fragmentation of re-concatenating that buffer per
+segment. Such a run's controller growth follows ``lookahead_s``; it is no leak and says nothing
+about the target, which holds for a run without lost periods (lookahead at most ``window_s`` +
+``publish_period_s`` of the trajectory node).
+
 Prints ``BENCH name value unit`` lines (bench/README.md); never fails on a figure. DDS stays
 on loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is forced and a ``ROS_DOMAIN_ID`` of
 its own is set (unless given) before any child starts.
@@ -22,6 +32,7 @@ its own is set (unless given) before any child starts.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import subprocess
@@ -66,6 +77,14 @@ def growth_rate(samples: list[tuple[float, float]]) -> float:
     return 60.0 * sum((t - mt) * (r - mr) for t, r in samples) / den if den > 0 else float("nan")
 
 
+def _number(values: dict[str, str], key: str) -> float:
+    """A diagnostics value as a float; NaN when missing or not numeric."""
+    try:
+        return float(values[key])
+    except (KeyError, ValueError):
+        return float("nan")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=ROOT / "config" / "paper.yaml")
@@ -78,13 +97,34 @@ def main() -> int:
     if not (args.rate > 0 and args.sample > 0 and 0 < args.warmup < args.duration):
         parser.error("need --rate > 0, --sample > 0 and 0 < --warmup < --duration")
 
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    from pam_interfaces import topics
+    from pam_interfaces.qos import qos_for
     from pam_sim.graph.bringup import node_commands, node_environment, stop_all
+
+    rclpy.init()
+    listener = rclpy.create_node("bench_memory_listener")
+    last: dict[str, dict[str, str]] = {}
+
+    def on_diag(msg) -> None:
+        for status in msg.status:
+            for suffix in (": simulator", ": controller"):
+                if status.name.endswith(suffix):
+                    last[suffix[2:]] = {kv.key: kv.value for kv in status.values}
+
+    listener.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, qos_for(topics.DIAGNOSTICS).to_rclpy())
+    executor = SingleThreadedExecutor()
+    executor.add_node(listener)
 
     scratch = Path(tempfile.mkdtemp(prefix="pam_bench_memory_"))
     bag = scratch / "bag"
     procs: dict[str, subprocess.Popen] = {}
     series: dict[str, list[tuple[float, float]]] = {}
     bag_series: list[tuple[float, float]] = []
+    state_series: list[tuple[float, float]] = []  # (time [s], controller states handled)
     extra = {name: {"control_rate_hz": args.rate} for name in ("sim_node", "controller_node", "trajectory_node")}
     env = node_environment()
     try:
@@ -107,13 +147,16 @@ def main() -> int:
                 for name, proc in procs.items():
                     series.setdefault(name, []).append((t, rss_mb(proc.pid)))
                 bag_series.append((t, bag_mb(bag)))
+                state_series.append((t, _number(last.get("controller", {}), "states")))
                 print(f"t={t:6.0f} s  " + "  ".join(f"{n} {s[-1][1]:.1f} MB" for n, s in series.items())
                       + (f"  bag {bag_series[-1][1]:.0f} MB" if not args.no_record else ""), flush=True)
                 next_sample += args.sample
-            time.sleep(min(1.0, max(0.0, next_sample - time.monotonic())))
+            executor.spin_once(timeout_sec=min(1.0, max(0.0, next_sample - time.monotonic())))
     finally:
         stop_all(procs)
         shutil.rmtree(scratch, ignore_errors=True)
+        listener.destroy_node()
+        rclpy.try_shutdown()
 
     rate = f"{args.rate:g}hz"
     for name, samples in series.items():
@@ -127,6 +170,20 @@ def main() -> int:
         print(f"BENCH memory.{name}_{rate}_rss_end_mb {warm[-1]:.1f} MB (after {end_t:.0f} s)")
         print(f"BENCH memory.{name}_{rate}_rss_growth_mb {warm[-1] - warm[0]:.2f} MB ({target})")
         print(f"BENCH memory.{name}_{rate}_rss_late_slope {growth_rate(late):.3f} MB/min (second half)")
+    sim, ctl = last.get("simulator", {}), last.get("controller", {})
+    print(f"BENCH memory.sim_node_{rate}_lost_periods {_number(sim, 'lost_periods'):.6g} periods "
+          "(its time falls behind the wall clock by as many periods)")
+    print(f"BENCH memory.controller_node_{rate}_states {_number(ctl, 'states'):.6g} states (handled)")
+    # RSS and states sampled together, from the first sample after the warm-up that has a count
+    rss_at = dict(series.get("controller_node", []))
+    pairs = [(n, rss_at[t]) for t, n in state_series
+             if t >= args.warmup and math.isfinite(n) and math.isfinite(rss_at.get(t, math.nan))]
+    if len(pairs) >= 2 and pairs[-1][0] > pairs[0][0]:
+        per = (pairs[-1][1] - pairs[0][1]) / (pairs[-1][0] - pairs[0][0]) * 1e5
+        print(f"BENCH memory.controller_node_{rate}_rss_growth_per_100k_states {per:.3f} MB "
+              f"(over {pairs[-1][0] - pairs[0][0]:.0f} states after the warm-up)")
+    print(f"BENCH memory.controller_node_{rate}_lookahead_end_s {_number(ctl, 'lookahead_s'):.6g} s "
+          "(buffered stream ahead of the arm's time at the end; its samples are held in memory)")
     if bag_series and not args.no_record:
         print(f"BENCH memory.recorder_{rate}_bag_mb {bag_series[-1][1]:.0f} MB (on disk at the end)")
     return 0
