@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
 import shutil
 import sys
@@ -153,6 +154,7 @@ class Recorder:
     def _writer_for(self, name: str, type_name: str) -> Callable[[bytes, dict[str, Any]], None]:
         record: Optional[TopicRecord] = None
         sequence = self.sequences.setdefault(name, SequenceGaps())
+        publishers = functools.partial(self.node.count_publishers, name)
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             nonlocal record
@@ -167,7 +169,7 @@ class Recorder:
                     self._warn_once(name, f"skipping {name}: {exc}")
                     return
                 self.log(f"{FIRST_MESSAGE_LOG} {name}")
-            gap = sequence.lost(info.get("publication_sequence_number"), lambda: self.node.count_publishers(name))
+            gap = sequence.lost(info.get("publication_sequence_number"), publishers)
             if gap:
                 record.lost += gap
                 self._warn_once(f"lost {name}", f"{name}: {gap} message(s) lost before reaching the recorder "
