@@ -3,7 +3,7 @@
 the same run, and realtime-mode period jitter.
 
     python bench/bench_ros.py [--config FILE] [--round-trips N] [--lockstep-s S]
-                              [--jitter-rate HZ] [--jitter-s S] [--compute-only]
+                              [--jitter-rate HZ] [--jitter-s S] [--realtime-priority N] [--compute-only]
 
 1. ping-pong: this process publishes a ``JointState`` on ``bench_ping``, an echo process (this
    script with ``--echo``) answers with a ``Float64MultiArray`` on ``bench_pong`` (the loop's
@@ -17,7 +17,8 @@ the same run, and realtime-mode period jitter.
    first message is its answer to a ``joint_states`` this process publishes.
 4. realtime: the same graph in realtime mode at ``--jitter-rate`` (default 500 Hz) for
    ``--jitter-s`` (default 60 s); p50/p99/max of |tick interval − period| of the simulator's
-   steady-clock timer (its own ring buffer, reported on ``/diagnostics``), and lost periods.
+   steady-clock timer (its own ring buffer, reported on ``/diagnostics``), and lost periods;
+   ``--realtime-priority`` gives the three nodes that ``realtime_priority`` (docs/nodes.md).
 
 Prints ``BENCH name value unit`` lines (bench/README.md); never fails on a timing. DDS stays on
 loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is forced before rclpy is imported and
@@ -271,6 +272,8 @@ def main() -> int:
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="simulated seconds of the lockstep run")
     parser.add_argument("--jitter-rate", type=float, default=500.0, help="realtime control rate [Hz]")
     parser.add_argument("--jitter-s", type=float, default=60.0, help="realtime run length [s]")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="realtime_priority of the three nodes in the realtime run (SCHED_FIFO 1-99; 0 = normal)")
     parser.add_argument("--compute-only", action="store_true", help="only the compute per lockstep step (no DDS)")
     args = parser.parse_args()
     if args.echo:
@@ -296,10 +299,11 @@ def main() -> int:
     print(f"BENCH ros.lockstep_over_pingpong_ceiling {1.0 / (1.0 + compute * rtt):.4g} ratio (compute-bound limit)")
 
     reports = run_graph(args.config, "realtime", args.jitter_s,
-                        {name: {"control_rate_hz": args.jitter_rate} for name in
-                         ("sim_node", "controller_node", "trajectory_node")},
+                        {name: {"control_rate_hz": args.jitter_rate, "realtime_priority": args.realtime_priority}
+                         for name in ("sim_node", "controller_node", "trajectory_node")},
                         timeout_s=60 + 2 * args.jitter_s)
     last = reports[-1] if reports else {}
+    print(f"BENCH ros.realtime_priority {args.realtime_priority} (SCHED_FIFO priority requested; 0 = normal)")
     print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_p50_us {number(last, 'jitter_p50_us'):.6g} us")
     print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_p99_us {number(last, 'jitter_p99_us'):.6g} us")
     print(f"BENCH ros.realtime_{args.jitter_rate:g}hz_jitter_max_us {number(last, 'jitter_max_us'):.6g} us")

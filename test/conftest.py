@@ -90,3 +90,13 @@ def repo_root():
 @pytest.fixture(scope='session')
 def config_dir(repo_root):
     return repo_root / 'config'
+
+
+@pytest.fixture(scope='session')
+def fifo_permitted():
+    """Whether a child of this session may take SCHED_FIFO priority 50 (root with CAP_SYS_NICE,
+    or ``ulimit -r`` >= 50), asked of the kernel directly rather than through the product."""
+    import subprocess
+    import sys
+    probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))'
+    return subprocess.run([sys.executable, '-c', probe], capture_output=True, timeout=60).returncode == 0

@@ -61,6 +61,7 @@ def test_a_backend_fault_latches_the_estop_reports_error_vents_and_exits_1(conte
     node = valve_driver.ValveDriverNode(context=context, parameter_overrides=overrides(safe_state="hold"))
     try:
         now = steady_clock()
+        node.start(now)  # what the executor's first turn does: open the device, pace
         node.drive(now)  # a healthy tick: the safe state (hold = P0) is written
         assert not node.finished and node.diagnostics(now)[1].level == DiagnosticStatus.OK
         node.drive(now)  # the feedback read raises
@@ -101,4 +102,27 @@ def test_lockstep_sim_advances_one_period_per_accepted_command_and_self_paces_on
         node.finish()
         assert node.finished and node.exit_code == 0 and not node.pacing
     finally:
+        node.destroy_node()
+
+
+def test_realtime_pacing_counts_periods_from_the_first_executor_turn_not_from_the_constructor(context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = SimNode(context=context, parameter_overrides=overrides(mode="realtime", control_rate_hz=200.0))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        assert not node.pacing  # nothing is due while the runtime is still setting up
+        built = steady_clock()
+        while steady_clock() < built + 0.3:  # e.g. imports, gc.freeze, priority: 60 periods at 200 Hz
+            pass
+        deadline = built + 30.0
+        while not node.pacing and steady_clock() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert node.pacing
+        # counted from the start in the first turn: at most the periods since then, none lost
+        # (from the constructor on it would have been 10 applied and 50 lost)
+        assert node.pacer.due(steady_clock()) <= 2 and node.pacer.lost_periods == 0
+    finally:
+        executor.remove_node(node)
         node.destroy_node()

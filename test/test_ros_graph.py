@@ -33,6 +33,7 @@ from pam_interfaces import params, topics  # noqa: E402
 from pam_interfaces.layout import pack_desired, pack_pressures, unpack_desired, unpack_pressures  # noqa: E402
 from pam_interfaces.node_support import config_defaults  # noqa: E402
 from pam_interfaces.qos import qos_for  # noqa: E402
+from pam_interfaces.scheduling import fifo_threads  # noqa: E402
 from pam_interfaces.trajectory_buffer import TrajectoryBuffer  # noqa: E402
 from pam_sim.graph.bringup import node_command, node_environment, stop_all  # noqa: E402
 from pam_sim.graph.api import take_queued  # noqa: E402
@@ -46,6 +47,8 @@ PAPER = CONFIG / "paper.yaml"
 THREE_LINK = CONFIG / "three_link.yaml"
 RIG = CONFIG / "rig.yaml"
 LOCKSTEP_DURATION_S = 10.0
+PRIORITY = 50
+"""SCHED_FIFO priority of the nodes in the realtime test (as a real-time rig would give them)."""
 """The paper scenario's full 10 s at 1 kHz (10 001 lockstep steps)."""
 START_TIMEOUT_S = 60.0
 
@@ -308,7 +311,7 @@ def test_rig_configuration_tracks_through_the_graph_as_offline(graph, probe):
 
 
 @pytest.mark.slow
-def test_realtime_mode_tracks_with_bounded_error(graph, probe):
+def test_realtime_mode_tracks_with_bounded_error(graph, probe, fifo_permitted):
     # 200 Hz leaves a Python graph on two shared (often busy) cores headroom. A command
     # computed from the state of tick k is applied from tick k+1 on (one period of delay,
     # plus transport jitter), so the boundary layer phi_c is widened (0.05 -> 1 rad/s) to
@@ -321,22 +324,32 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe):
     # with the speed). Beside a CPU hog with no period lost, joint 2 once reached rms 0.088 rad /
     # peak 0.33 rad (a late tick's command is applied one period later), so the bounds are rms
     # 0.12 rad and peak 0.5 rad for amplitudes of 0.3-0.5 rad: the rms still fails an arm that
-    # does not track (its rms error would be ~0.2-0.35 rad).
+    # does not track (its rms error would be ~0.2-0.35 rad). At normal priority beside a CPU
+    # hog on a slow machine the controller answered under half the ticks and joint 3 reached
+    # rms 0.13-0.47 rad, so the nodes run at SCHED_FIFO PRIORITY, as a real-time rig would run
+    # them (docs/nodes.md): then 6 of 6 runs beside the hog passed, rms <= 0.06 rad.
     duration, rate, settle = 8.0, 200.0, 3.0
     config = str(THREE_LINK)
     names = node_parameters(config)["joint_names"]
     states = probe.record(JointState, topics.JOINT_STATES)
     commands = probe.record(Float64MultiArray, topics.PRESSURE_COMMANDS)
     plan = probe.record(JointTrajectory, topics.DESIRED_TRAJECTORY, qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
-    graph.start("trajectory_node", config_file=config, control_rate_hz=rate, frequency_rad_s=[0.5, 0.5, 0.5])
-    graph.start("controller_node", config_file=config, control_rate_hz=rate, phi_c=1.0)
+    graph.start("trajectory_node", config_file=config, control_rate_hz=rate, frequency_rad_s=[0.5, 0.5, 0.5],
+                realtime_priority=PRIORITY)
+    graph.start("controller_node", config_file=config, control_rate_hz=rate, phi_c=1.0, realtime_priority=PRIORITY)
     # the simulator last, once the plan is out and the controller subscribes to the states, so
     # a slow start-up on a loaded machine does not eat into the judged window
     assert probe.spin_until(lambda: plan and probe.node.count_subscribers(topics.JOINT_STATES) >= 2,
                             START_TIMEOUT_S), graph.output("controller_node")
     graph.start("sim_node", config_file=config, mode="realtime", duration_s=duration, control_rate_hz=rate,
-                watchdog_timeout_s=0.5)
+                watchdog_timeout_s=0.5, realtime_priority=PRIORITY)
     assert probe.spin_until(lambda: commands, START_TIMEOUT_S), "no pressure command"
+    for name in ("trajectory_node", "controller_node", "sim_node"):
+        fifo, total = fifo_threads(graph.procs[name].pid)
+        if fifo_permitted:  # every thread of every node, DDS threads included
+            assert fifo == total > 1 and f"realtime_priority {PRIORITY}: SCHED_FIFO on" in graph.output(name), name
+        else:  # refused: logged, and the node runs on at normal priority
+            assert fifo == 0 and f"realtime_priority {PRIORITY} not granted" in graph.output(name), name
     t_control = probe.node.get_clock().now().nanoseconds * 1e-9  # ROS (system) time, like the stamps
     assert probe.spin_until(lambda: not graph.alive("sim_node"), 60.0)
     assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
@@ -352,7 +365,7 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe):
     error = q[judged] - np.array([desired.sample(ti)[0].q for ti in t[judged]])
     rms, peak = np.sqrt(np.mean(error**2, axis=0)), np.abs(error).max(axis=0)
     print(f"realtime {rate:g} Hz, {judged.sum()} states from {settle:g} s after the first command: "
-          f"rms e = {rms}, max |e| = {peak} rad")
+          f"rms e = {rms}, max |e| = {peak} rad at t = {t[judged][np.abs(error).argmax(axis=0)] - t_control} s")
     assert np.all(rms < 0.12) and np.all(peak < 0.5), (
         f"realtime tracking error rms {rms}, max {peak} rad\n{graph.output('sim_node')[-600:]}")
 
@@ -560,6 +573,8 @@ INVALID_STARTS = [
     ("controller_node", {"control_rate_hz": 500}, "control_rate_hz"),
     ("trajectory_node", {"amplitude_rad": [1.0, 2.0, 3.0]}, "amplitude_rad"),
     ("valve_driver", {"backend": "can_bus"}, "backend"),
+    ("valve_driver", {"realtime_priority": 100}, "realtime_priority"),
+    ("trajectory_node", {"realtime_priority": -1}, "realtime_priority"),
 ]
 
 

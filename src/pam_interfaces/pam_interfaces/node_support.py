@@ -187,8 +187,10 @@ def load_node_config(path: str) -> tuple[str, dict[str, Any]]:
 
 
 def node_config(node: Node) -> tuple[str, dict[str, Any]]:
-    """Declare the read-only ``config_file`` parameter and :func:`load_node_config` it."""
-    return load_node_config(declare(node, ["config_file"])["config_file"])
+    """Declare the start-up parameters of every node (read-only ``config_file`` and
+    ``realtime_priority``, which :func:`pam_interfaces.runtime.run_node` applies) and
+    :func:`load_node_config` the file."""
+    return load_node_config(declare(node, ["config_file", "realtime_priority"])["config_file"])
 
 
 def _local_callback(specs: Mapping[str, ParamSpec]) -> Callable[[list[Parameter]], SetParametersResult]:

@@ -250,6 +250,17 @@ PARAMETERS: Final[dict[str, ParamSpec]] = {
             read_only=True,
         ),
         ParamSpec(
+            "realtime_priority",
+            "integer",
+            0,
+            "SCHED_FIFO priority requested for every thread of the node's process (0 = the normal "
+            "scheduler); needs CAP_SYS_NICE or RLIMIT_RTPRIO, a refusal is logged and the node runs "
+            "at normal priority",
+            min=0,
+            max=99,
+            read_only=True,
+        ),
+        ParamSpec(
             "config_file",
             "string",
             "",

@@ -11,12 +11,14 @@ rclpy is imported lazily (inside :func:`run_node`), so this module imports witho
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final, Protocol
 
 from pam_interfaces.rate_limit import RateLimiter
+from pam_interfaces.scheduling import request_fifo
 
 __all__ = [
     "EXIT_FAILURE",
@@ -33,6 +35,8 @@ EXIT_FAILURE: Final[int] = 1
 EXIT_INVALID: Final[int] = 2
 """Invalid parameter or configuration at start (same code as ``pam-arm``'s invalid config)."""
 
+REALTIME_PRIORITY: Final[str] = "realtime_priority"
+"""The parameter (:data:`pam_interfaces.params.PARAMETERS`) whose value :func:`run_node` requests."""
 _SLEEP_POLL_S: Final[float] = 0.1
 _LINGER_S: Final[float] = 0.2
 
@@ -71,6 +75,17 @@ def _startup_errors() -> tuple[type[BaseException], ...]:
     return (ValueError, InvalidParameterTypeException, InvalidParameterValueException, ParameterException)
 
 
+def _apply_priority(node: Any) -> None:
+    """Request the node's ``realtime_priority`` (if it declares one > 0) and log the outcome."""
+    if not node.has_parameter(REALTIME_PRIORITY):
+        return
+    priority = node.get_parameter(REALTIME_PRIORITY).value
+    if priority > 0:
+        outcome = request_fifo(priority)
+        log = node.get_logger()
+        (log.info if outcome.granted else log.warning)(outcome.message)
+
+
 def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None = None) -> int:
     """Initialise rclpy, build a node, spin it and shut down cleanly.
 
@@ -107,6 +122,10 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
         except _startup_errors() as exc:
             print(f"{name}: invalid parameter or configuration: {exc}", file=sys.stderr, flush=True)
             return EXIT_INVALID
+        # what exists now (modules, the node, its buffers) is moved out of the collector's
+        # reach: a full collection over it took 38 ms (a slow machine), 8 periods at 200 Hz
+        gc.freeze()
+        _apply_priority(node)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         errors = RateLimiter(1.0)

@@ -31,6 +31,9 @@ class TickStats:
         self._intervals = np.zeros(size)
         self._count = 0
         self._last: float | None = None
+        # numpy's first percentile call costs 22 ms (a slow machine): paid here, not inside
+        # the first report of a paced node, where it made a late tick of 6-9 periods at 200 Hz
+        np.percentile(self._intervals[:1], [50, 99])
 
     def tick(self, now_s: float) -> None:
         """Record a tick at steady time ``now_s`` [s]."""

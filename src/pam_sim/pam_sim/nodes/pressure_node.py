@@ -171,7 +171,7 @@ class PressureNode(Node, metaclass=ABCMeta):
         self._watchdog = self.create_timer(p["watchdog_timeout_s"], self._on_watchdog, clock=steady)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)
         self.create_timer(GRAPH_POLL_S, self._on_graph, clock=steady)
-        self.start(steady_clock())
+        self._start_timer = self.create_timer(0.0, self._on_start, clock=steady)
         self.get_logger().info(
             f"{self.describe()} at {p['control_rate_hz']:g} Hz, watchdog {p['watchdog_timeout_s']:g} s -> "
             f"{p['safe_state']}")
@@ -362,6 +362,15 @@ class PressureNode(Node, metaclass=ABCMeta):
             self._watchdog.reset()
             self._expiry_logged = False
             self.on_accepted(now)
+
+    def _on_start(self) -> None:
+        """First turn of the executor: a first diagnostics report (its first-call cost, 26–33 ms
+        on a slow machine, is paid before pacing, not as a late tick), then :meth:`start`, so
+        that pacing counts periods from here, not from the constructor (whatever the runtime
+        does in between would be late ticks: periods lost at 1 kHz)."""
+        self.destroy_timer(self._start_timer)
+        self._on_diagnostics()
+        self.start(steady_clock())
 
     def _on_tick(self) -> None:
         now = steady_clock()

@@ -1,0 +1,101 @@
+"""Real-time scheduling of a node process: SCHED_FIFO for every thread (Linux).
+
+A node started with ``realtime_priority`` > 0 asks for the POSIX ``SCHED_FIFO`` policy at
+that priority for every thread of its process (the executor's and the DDS threads; a
+thread started later inherits the policy of the thread that starts it). A ``SCHED_FIFO``
+thread runs whenever it is ready, ahead of every normal (``SCHED_OTHER``) process, so a
+CPU-bound neighbour no longer delays a control tick; the kernel's real-time throttling
+(``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves the rest of the
+system a share. The request needs ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at least the
+priority (``ulimit -r``); a refusal leaves the process as it was and is reported, never
+raised: a node that cannot get the priority still runs, at normal priority.
+
+No rclpy: :func:`pam_interfaces.runtime.run_node` calls :func:`request_fifo` and logs the outcome.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Final
+
+__all__ = ["MAX_PRIORITY", "SchedulingOutcome", "fifo_threads", "request_fifo"]
+
+MAX_PRIORITY: Final[int] = 99
+"""Highest ``SCHED_FIFO`` priority on Linux (``sched_get_priority_max``)."""
+
+
+@dataclass(frozen=True)
+class SchedulingOutcome:
+    """What :func:`request_fifo` obtained.
+
+    Attributes
+    ----------
+    granted : bool
+        Every thread of the process runs under ``SCHED_FIFO`` at the priority.
+    threads : int
+        Threads switched.
+    message : str
+        One line for the node's log.
+    """
+
+    granted: bool
+    threads: int
+    message: str
+
+
+def _thread_ids(pid: int | str = "self") -> list[int]:
+    """Thread ids of process ``pid`` (``/proc/<pid>/task``)."""
+    return sorted(int(t) for t in os.listdir(f"/proc/{pid}/task"))
+
+
+def request_fifo(priority: int) -> SchedulingOutcome:
+    """Put every thread of this process under ``SCHED_FIFO`` at ``priority``.
+
+    Parameters
+    ----------
+    priority : int
+        1 … :data:`MAX_PRIORITY`.
+
+    Returns
+    -------
+    SchedulingOutcome
+        ``granted`` False (and the process unchanged) when the system refuses, with the reason.
+
+    Raises
+    ------
+    ValueError
+        If ``priority`` is outside 1 … :data:`MAX_PRIORITY`.
+    """
+    if not 1 <= priority <= MAX_PRIORITY:
+        raise ValueError(f"SCHED_FIFO priority must be 1..{MAX_PRIORITY}, got {priority}")
+    if not hasattr(os, "sched_setscheduler") or not os.path.isdir("/proc/self/task"):
+        return SchedulingOutcome(False, 0, f"realtime_priority {priority} not granted: SCHED_FIFO needs Linux; "
+                                           "running at normal priority")
+    param = os.sched_param(priority)
+    switched = 0
+    for tid in _thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
+        except PermissionError as exc:  # the right is per process: the first thread is refused, or none
+            return SchedulingOutcome(
+                False, 0,
+                f"realtime_priority {priority} not granted ({exc.strerror}: needs CAP_SYS_NICE or "
+                f"RLIMIT_RTPRIO >= {priority}, see `ulimit -r`); running at normal priority")
+        switched += 1
+    return SchedulingOutcome(True, switched, f"realtime_priority {priority}: SCHED_FIFO on {switched} threads")
+
+
+def fifo_threads(pid: int) -> tuple[int, int]:
+    """``(threads under SCHED_FIFO, all threads)`` of process ``pid`` (for checks and tests)."""
+    fifo = total = 0
+    for tid in _thread_ids(pid):
+        try:
+            policy = os.sched_getscheduler(tid)
+        except ProcessLookupError:
+            continue
+        total += 1
+        fifo += policy == os.SCHED_FIFO
+    return fifo, total
