@@ -37,6 +37,7 @@ from pam_interfaces.params import (
     make_set_parameters_callback,
     validate_parameters,
 )
+from pam_interfaces.scheduling import PRIORITY_PARAMETER
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rcl_interfaces.msg import SetParametersResult
@@ -190,7 +191,7 @@ def node_config(node: Node) -> tuple[str, dict[str, Any]]:
     """Declare the start-up parameters of every node (read-only ``config_file`` and
     ``realtime_priority``, which :func:`pam_interfaces.runtime.run_node` applies) and
     :func:`load_node_config` the file."""
-    return load_node_config(declare(node, ["config_file", "realtime_priority"])["config_file"])
+    return load_node_config(declare(node, ["config_file", PRIORITY_PARAMETER])["config_file"])
 
 
 def _local_callback(specs: Mapping[str, ParamSpec]) -> Callable[[list[Parameter]], SetParametersResult]:

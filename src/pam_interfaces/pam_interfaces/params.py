@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, Final, Literal
 from pam_model.schema import ConfigError, Field, excerpt
 
 from pam_interfaces import topics
+from pam_interfaces.scheduling import MAX_PRIORITY, PRIORITY_PARAMETER
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -250,14 +251,14 @@ PARAMETERS: Final[dict[str, ParamSpec]] = {
             read_only=True,
         ),
         ParamSpec(
-            "realtime_priority",
+            PRIORITY_PARAMETER,
             "integer",
             0,
             "SCHED_FIFO priority requested for every thread of the node's process (0 = the normal "
             "scheduler); needs CAP_SYS_NICE or RLIMIT_RTPRIO, a refusal is logged and the node runs "
             "at normal priority",
             min=0,
-            max=99,
+            max=MAX_PRIORITY,
             read_only=True,
         ),
         ParamSpec(

@@ -2,7 +2,9 @@
 
 :func:`run_node` is the body of every node's ``main()``: it turns an invalid
 parameter into one clear line on stderr and exit code 2 *before* the node creates
-any publisher, spins a ``SingleThreadedExecutor``, survives a callback that raises
+any publisher, moves every object that exists once the node is built into the garbage
+collector's permanent generation (``gc.freeze``), requests the node's ``realtime_priority`` (:mod:`pam_interfaces.scheduling`), spins a
+``SingleThreadedExecutor``, survives a callback that raises
 (logged rate-limited, that message dropped), and shuts down cleanly on
 SIGINT/SIGTERM or when the node says it has finished (:class:`ManagedNode`).
 
@@ -18,7 +20,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Final, Protocol
 
 from pam_interfaces.rate_limit import RateLimiter
-from pam_interfaces.scheduling import request_fifo
+from pam_interfaces.scheduling import PRIORITY_PARAMETER, request_fifo
 
 __all__ = [
     "EXIT_FAILURE",
@@ -35,8 +37,6 @@ EXIT_FAILURE: Final[int] = 1
 EXIT_INVALID: Final[int] = 2
 """Invalid parameter or configuration at start (same code as ``pam-arm``'s invalid config)."""
 
-REALTIME_PRIORITY: Final[str] = "realtime_priority"
-"""The parameter (:data:`pam_interfaces.params.PARAMETERS`) whose value :func:`run_node` requests."""
 _SLEEP_POLL_S: Final[float] = 0.1
 _LINGER_S: Final[float] = 0.2
 
@@ -77,9 +77,9 @@ def _startup_errors() -> tuple[type[BaseException], ...]:
 
 def _apply_priority(node: Any) -> None:
     """Request the node's ``realtime_priority`` (if it declares one > 0) and log the outcome."""
-    if not node.has_parameter(REALTIME_PRIORITY):
+    if not node.has_parameter(PRIORITY_PARAMETER):
         return
-    priority = node.get_parameter(REALTIME_PRIORITY).value
+    priority = node.get_parameter(PRIORITY_PARAMETER).value
     if priority > 0:
         outcome = request_fifo(priority)
         log = node.get_logger()

@@ -19,10 +19,12 @@ import os
 from dataclasses import dataclass
 from typing import Final
 
-__all__ = ["MAX_PRIORITY", "SchedulingOutcome", "fifo_threads", "request_fifo"]
+__all__ = ["MAX_PRIORITY", "PRIORITY_PARAMETER", "SchedulingOutcome", "fifo_threads", "request_fifo"]
 
 MAX_PRIORITY: Final[int] = 99
 """Highest ``SCHED_FIFO`` priority on Linux (``sched_get_priority_max``)."""
+PRIORITY_PARAMETER: Final[str] = "realtime_priority"
+"""The node parameter that asks for it (its row: :data:`pam_interfaces.params.PARAMETERS`)."""
 
 
 @dataclass(frozen=True)
