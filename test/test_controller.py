@@ -413,6 +413,21 @@ def test_adapt_without_a_hold_is_steps_update_bit_for_bit(model, kind):
         assert np.array_equal(stepped.gamma, adapted.gamma) and np.all(stepped.gamma > out.gamma)
 
 
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize(("saturation", "s"), HELD + FREE)
+def test_the_float_paths_successor_is_taken_only_where_the_anti_windup_holds_nothing_back(model, kind, saturation, s):
+    # the node's step hands adapt() the successor γ + ρ|s|·dt that sample() formed; where the
+    # conditional rule holds a joint, that successor is wrong for it and must not be taken
+    gains = Gains(gamma0=2.0, rho=4.0)
+    surface, sat, dt = np.array([s, 0.25]), np.array([saturation, 0.0]), 0.5
+    held = (saturation, s) in HELD
+    for rule, hold in (("conditional", held), ("none", False)):
+        ctrl = make_controller(kind, model, gains, anti_windup=rule)
+        successor = ctrl.gamma + gains.rho * np.abs(surface) * dt
+        ctrl.adapt(surface, dt, sat, successor)
+        assert list(ctrl.gamma) == [2.0 if hold else 2.0 + 2.0 * abs(s), 2.5], rule
+
+
 @pytest.mark.parametrize("rule", ANTI_WINDUP)
 def test_the_anti_windup_rule_read_from_yaml_is_the_rule_named(paper_cfg, rule):
     # a rule parsed from a config file is a str equal to the name, not the same object
