@@ -373,7 +373,7 @@ def test_batched_gains_equal_separate_controllers_bit_for_bit(model, kind):
 # saturation sign per joint: +1 the muscles give less torque than asked, −1 more, 0 neither;
 # the switching term −γ tanh(s/φ_c) pushes against sign(s)
 HELD = [(1.0, -0.5), (-1.0, 0.5)]  # (saturation, s): the saturation opposes sign(s)
-FREE = [(1.0, 0.5), (-1.0, -0.5), (0.0, 0.5), (0.0, -0.5)]
+FREE = [(1.0, 0.5), (-1.0, -0.5), (0.0, 0.5), (0.0, -0.5), (1.0, 0.0), (-1.0, 0.0)]  # s = 0: γ̇ = ρ|s| = 0
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -385,6 +385,8 @@ def test_conditional_anti_windup_holds_gamma_only_against_the_saturation(model, 
     rate = ctrl.gamma_rate(surface, sat)
     held = (saturation, s) in HELD
     assert rate[0] == (0.0 if held else 4.0 * abs(s)) and rate[1] == 4.0 * 0.25
+    # the float form (the continuous scheme's right-hand side) follows the same rule
+    assert ctrl.scalar_law().gamma_rate(surface.tolist(), sat.tolist(), True) == rate.tolist()
     ctrl.adapt(surface, 0.5, sat)
     assert list(ctrl.gamma) == [2.0 if held else 2.0 + 2.0 * abs(s), 2.5]
     assert np.array_equal(ctrl.gamma_rate(surface), [4.0 * abs(s), 1.0])  # no saturation given: eq 47
@@ -398,6 +400,20 @@ def test_without_anti_windup_saturation_does_not_change_the_adaptation(model, ki
     assert np.array_equal(ctrl.gamma_rate(surface, sat), [2.0, 2.0])
     ctrl.adapt(surface, 0.5, sat)
     assert list(ctrl.gamma) == [3.0, 3.0]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("as_list", [False, True])
+def test_one_arm_takes_the_float_path_and_a_batch_the_numpy_path(model, kind, as_list):
+    # sample() names the path: the successor γ + ρ|s|·dt comes only from the float path
+    ctrl = make_controller(kind, model)
+    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
+    form = (lambda x: x) if as_list else np.array
+    one, successor = ctrl.sample(form([0.3, 0.2]), form([0.0, 0.1]), ref, 1e-3)
+    assert successor is not None
+    batch, none = ctrl.sample(form([[0.3, 0.2], [0.1, -0.1]]), form([[0.0, 0.1], [0.2, 0.0]]), ref, 1e-3)
+    assert none is None and np.shape(batch.dp) == (2, 2)
+    np.testing.assert_allclose(batch.dp[0], one.dp, rtol=1e-12)
 
 
 @pytest.mark.parametrize("kind", KINDS)
