@@ -47,9 +47,9 @@ PAPER = CONFIG / "paper.yaml"
 THREE_LINK = CONFIG / "three_link.yaml"
 RIG = CONFIG / "rig.yaml"
 LOCKSTEP_DURATION_S = 10.0
+"""The paper scenario's full 10 s at 1 kHz (10 001 lockstep steps)."""
 PRIORITY = 50
 """SCHED_FIFO priority of the nodes in the realtime test (as a real-time rig would give them)."""
-"""The paper scenario's full 10 s at 1 kHz (10 001 lockstep steps)."""
 START_TIMEOUT_S = 60.0
 
 
