@@ -17,6 +17,7 @@ PKG_FILES := Makefile $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg s
 MUTATION_TOOLS := cosmic-ray==8.9.0
 MUTATION_STAMP := $(VENV)/.mutation-stamp
 MUTATION_TARGETS ?= command_guard sliding_mode laws pam_model
+MUTATION_SINCE ?=
 
 .PHONY: setup test demo bench mutation mutation-setup clean
 
@@ -52,7 +53,9 @@ bench: $(STAMP)
 # target's fast tests; out/mutation/<target>.txt lists the survivors. Skipped without a run: the
 # mutants inside annotations (mutation/annotations_filter.py) and a toml's operators-filter. Run
 # nothing else from this tree meanwhile (the sources are mutated while it runs).
-# E.g. make mutation MUTATION_TARGETS=command_guard
+# E.g. make mutation MUTATION_TARGETS=command_guard. MUTATION_SINCE=<git revision> runs only the
+# mutants on lines changed since that revision (cosmic-ray's git filter), e.g. after a change to a
+# module whose complete run is on record: make mutation MUTATION_TARGETS=sliding_mode MUTATION_SINCE=34ca572
 mutation-setup: $(MUTATION_STAMP)
 
 $(MUTATION_STAMP): $(STAMP)
@@ -62,11 +65,15 @@ $(MUTATION_STAMP): $(STAMP)
 mutation: $(MUTATION_STAMP)
 	mkdir -p out/mutation
 	set -e; for t in $(MUTATION_TARGETS); do \
+		cfg=mutation/$$t.toml; \
+		if [ -n "$(MUTATION_SINCE)" ]; then cfg=out/mutation/$$t-since.toml; \
+			{ cat mutation/$$t.toml; printf '\n[cosmic-ray.filters.git-filter]\nbranch = "%s"\n' "$(MUTATION_SINCE)"; } > $$cfg; fi; \
 		rm -f out/mutation/$$t.sqlite; \
-		$(BIN)/cosmic-ray init mutation/$$t.toml out/mutation/$$t.sqlite; \
-		$(BIN)/cr-filter-operators out/mutation/$$t.sqlite mutation/$$t.toml; \
+		$(BIN)/cosmic-ray init $$cfg out/mutation/$$t.sqlite; \
+		$(BIN)/cr-filter-operators out/mutation/$$t.sqlite $$cfg; \
 		$(BIN)/python mutation/annotations_filter.py out/mutation/$$t.sqlite; \
-		$(BIN)/cosmic-ray --verbosity WARNING exec mutation/$$t.toml out/mutation/$$t.sqlite; \
+		if [ -n "$(MUTATION_SINCE)" ]; then $(BIN)/cr-filter-git --config $$cfg out/mutation/$$t.sqlite; fi; \
+		$(BIN)/cosmic-ray --verbosity WARNING exec $$cfg out/mutation/$$t.sqlite; \
 		$(BIN)/cr-report --show-diff --surviving-only out/mutation/$$t.sqlite > out/mutation/$$t.txt; \
 		tail -n 3 out/mutation/$$t.txt; \
 	done
