@@ -32,7 +32,7 @@ the valve driver: "write setpoints, read feedback" through its backend):
 ``report(now)``          its own diagnostic status (:class:`Report`)
 ``make_safe()``          bring the outputs to a safe state at shutdown (optional)
 ``on_accepted(now)``     react to an accepted command (optional; lockstep steps here)
-``start(now)``           once every interface exists (optional; default: start pacing)
+``start(now)``           in the executor's first turn (optional; default: start pacing)
 =======================  ===============================================================
 
 The fault path: every call of ``apply`` goes through :meth:`PressureNode.drive`, which turns
@@ -225,7 +225,8 @@ class PressureNode(Node, metaclass=ABCMeta):
         """React to an accepted command (default: nothing; the next tick applies it)."""
 
     def start(self, now_s: float) -> None:
-        """Called once every interface exists (default: start pacing at ``now_s`` [s])."""
+        """Called in the executor's first turn, every interface built (default: start pacing
+        at ``now_s`` [s])."""
         self.start_pacing(now_s)
 
     def on_estop(self) -> None:
