@@ -4,6 +4,7 @@ the same run, and realtime-mode period jitter.
 
     python bench/bench_ros.py [--config FILE] [--round-trips N] [--lockstep-s S]
                               [--jitter-rate HZ] [--jitter-s S] [--realtime-priority N] [--compute-only]
+                              [--clock-ab R]
 
 1. ping-pong: this process publishes a ``JointState`` on ``bench_ping``, an echo process (this
    script with ``--echo``) answers with a ``Float64MultiArray`` on ``bench_pong`` (the loop's
@@ -12,7 +13,10 @@ the same run, and realtime-mode period jitter.
    paper configuration; control steps per second from the simulator's ``/diagnostics``
    (median of its 1 s windows), the ratio to the ping-pong (target >= 0.8), and, measured in
    this process without DDS, the compute a step needs (controller step, pressure split, RK4,
-   message packing), which bounds the ratio from above: 1 / (1 + compute · pingpong rate).
+   message packing), which bounds the ratio from above: 1 / (1 + compute · pingpong rate);
+   and the CPU time the three node processes used per step (start-up included). With
+   ``--clock-ab R``, R more runs with ``/clock`` at every step alternate with R at the
+   simulator's default ``clock_rate_hz`` (the default run counts as one of them).
 3. cold start: each node's process start to its first message (target <= 2 s); the controller's
    first message is its answer to a ``joint_states`` this process publishes.
 4. realtime: the same graph in realtime mode at ``--jitter-rate`` (default 500 Hz) for
@@ -153,8 +157,11 @@ def step_compute_s(config: Path, steps: int = 2000) -> tuple[float, float]:
     return (time.perf_counter() - start) / steps, (time.process_time() - cpu) / steps
 
 
-def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s: float) -> list:
-    """Run the three nodes until the simulator finishes; the simulator's diagnostics values."""
+def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s: float) -> tuple[list, float]:
+    """Run the three nodes until the simulator finishes: (the simulator's diagnostics values, CPU
+    seconds the three node processes used, start-up included, from ``RUSAGE_CHILDREN``)."""
+    import resource
+
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -176,6 +183,7 @@ def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     procs = {}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         for cmd in node_commands(config, mode, duration_s, extra):
             procs[cmd.name] = subprocess.Popen(cmd.argv, env=node_environment(), stdout=subprocess.DEVNULL,
@@ -184,10 +192,24 @@ def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s
         while procs["sim_node"].poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
     finally:
-        stop_all(procs)
+        stop_all(procs)  # waits for every process, so their CPU time is in RUSAGE_CHILDREN
         node.destroy_node()
         rclpy.try_shutdown()
-    return reports
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return reports, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
+def lockstep_run(config: Path, duration_s: float, sim: dict) -> tuple[float, float]:
+    """One lockstep run of ``duration_s`` simulated seconds with extra simulator parameters
+    ``sim``: (steps/s, median of the simulator's full 1 s windows; graph CPU [s] per step)."""
+    reports, cpu_s = run_graph(config, "lockstep", duration_s, {"sim_node": {"watchdog_timeout_s": 2.0, **sim}},
+                               timeout_s=60 + 20 * duration_s)
+    rates = [number(r, "steps_per_s") for r in reports if r.get("self_paced") == "false"]
+    steady = rates[1:-1] or rates  # the first and last windows are partial
+    from pam_sim.scenario import load_scenario
+
+    steps = round(duration_s * load_scenario(config).settings.rate_hz)  # the run's, when it finishes
+    return (statistics.median(steady) if steady else float("nan")), cpu_s / steps
 
 
 def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
@@ -259,6 +281,26 @@ def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
     return out
 
 
+def clock_ab(args: argparse.Namespace, default_rate: float, default_cpu: float) -> None:
+    """``--clock-ab R``: R more lockstep runs with ``/clock`` at every step (``clock_rate_hz`` =
+    the control rate) alternated with R at the default rate; medians and their ratios."""
+    from pam_sim.scenario import load_scenario
+
+    every_step = {"clock_rate_hz": load_scenario(args.config).settings.rate_hz}
+    runs: dict[str, list[tuple[float, float]]] = {"every_step": [], "default": [(default_rate, default_cpu)]}
+    for i in range(2 * args.clock_ab):
+        name = "every_step" if i % 2 == 0 else "default"
+        runs[name].append(lockstep_run(args.config, args.lockstep_s, every_step if name == "every_step" else {}))
+    (rate_e, cpu_e), (rate_d, cpu_d) = ((statistics.median(r for r, _ in v), statistics.median(c for _, c in v))
+                                        for v in (runs["every_step"], runs["default"]))
+    print(f"BENCH ros.lockstep_clock_every_step_steps_per_s {rate_e:.6g} steps/s (median of {len(runs['every_step'])})")
+    print(f"BENCH ros.lockstep_clock_default_steps_per_s {rate_d:.6g} steps/s (median of {len(runs['default'])})")
+    print(f"BENCH ros.lockstep_clock_default_over_every_step {rate_d / rate_e:.4g} ratio (steps/s)")
+    print(f"BENCH ros.lockstep_clock_every_step_graph_cpu_us_per_step {cpu_e * 1e6:.6g} us/step")
+    print(f"BENCH ros.lockstep_clock_default_graph_cpu_us_per_step {cpu_d * 1e6:.6g} us/step")
+    print(f"BENCH ros.lockstep_clock_default_over_every_step_cpu {cpu_d / cpu_e:.4g} ratio (graph CPU per step)")
+
+
 def number(report: dict, key: str) -> float:
     value = report.get(key, "")
     return float(value) if value not in ("", None) else float("nan")
@@ -275,6 +317,9 @@ def main() -> int:
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help="realtime_priority of the three nodes in the realtime run (SCHED_FIFO 1-99; 0 = normal)")
     parser.add_argument("--compute-only", action="store_true", help="only the compute per lockstep step (no DDS)")
+    parser.add_argument("--clock-ab", type=int, default=0, metavar="R",
+                        help="R more lockstep runs with /clock at every step, alternated with R at the default "
+                             "clock_rate_hz (ratios of steps/s and graph CPU per step)")
     args = parser.parse_args()
     if args.echo:
         return echo()
@@ -289,16 +334,15 @@ def main() -> int:
     rtt = ping_pong(args.round_trips)
     print(f"BENCH ros.pingpong_round_trips_per_s {rtt:.6g} round trips/s")
 
-    reports = run_graph(args.config, "lockstep", args.lockstep_s, {"sim_node": {"watchdog_timeout_s": 2.0}},
-                        timeout_s=60 + 20 * args.lockstep_s)
-    rates = [number(r, "steps_per_s") for r in reports if r.get("self_paced") == "false"]
-    steady = rates[1:-1] or rates  # the first and last windows are partial
-    lockstep = statistics.median(steady) if steady else float("nan")
+    lockstep, cpu = lockstep_run(args.config, args.lockstep_s, {})
     print(f"BENCH ros.lockstep_steps_per_s {lockstep:.6g} steps/s")
     print(f"BENCH ros.lockstep_over_pingpong {lockstep / rtt:.4g} ratio (target >= 0.8)")
     print(f"BENCH ros.lockstep_over_pingpong_ceiling {1.0 / (1.0 + compute * rtt):.4g} ratio (compute-bound limit)")
+    print(f"BENCH ros.lockstep_graph_cpu_us_per_step {cpu * 1e6:.6g} us/step (three node processes, start-up included)")
+    if args.clock_ab:
+        clock_ab(args, lockstep, cpu)
 
-    reports = run_graph(args.config, "realtime", args.jitter_s,
+    reports, _ = run_graph(args.config, "realtime", args.jitter_s,
                         {name: {"control_rate_hz": args.jitter_rate, "realtime_priority": args.realtime_priority}
                          for name in ("sim_node", "controller_node", "trajectory_node")},
                         timeout_s=60 + 2 * args.jitter_s)

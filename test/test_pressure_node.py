@@ -105,6 +105,29 @@ def test_lockstep_sim_advances_one_period_per_accepted_command_and_self_paces_on
         node.destroy_node()
 
 
+@pytest.mark.parametrize(("clock_rate_hz", "clock_steps"), [
+    (250.0, [0, 4, 8, 11]),  # every 4th step at 1 kHz, and the end of the run
+    (1000.0, list(range(12))),  # at the control rate: every step
+    (5000.0, list(range(12))),  # above it: still once a step
+])
+def test_lockstep_clock_goes_out_at_its_rate_in_simulation_time_and_at_the_end(context, clock_rate_hz, clock_steps):
+    node = SimNode(context=context, parameter_overrides=overrides(
+        mode="lockstep", control_rate_hz=1000.0, duration_s=0.011, clock_rate_hz=clock_rate_hz))
+    sent = []
+    node._pub_clock.publish = lambda msg: sent.append(msg.clock.sec * 10**9 + msg.clock.nanosec)
+    states = []
+    publish_state = node._pub_state.publish
+    node._pub_state.publish = lambda msg: (states.append(msg.header.stamp.nanosec), publish_state(msg))
+    try:
+        node.start(steady_clock())  # publishes t_0
+        while not node.finished:
+            node._on_command(pack_pressures(np.full((2, 2), 4e5)))
+        assert states == [k * 1_000_000 for k in range(12)]  # joint_states: every step
+        assert sent == [k * 1_000_000 for k in clock_steps]  # /clock: stamps of those steps only
+    finally:
+        node.destroy_node()
+
+
 def test_realtime_pacing_counts_periods_from_the_first_executor_turn_not_from_the_constructor(context):
     from rclpy.executors import SingleThreadedExecutor
 

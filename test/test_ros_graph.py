@@ -569,6 +569,7 @@ INVALID_STARTS = [
     ("sim_node", {"joint_names": ["a", "b", "c"]}, "joint_names"),
     ("sim_node", {"config_file": "/nonexistent/arm.yaml"}, "config_file"),
     ("sim_node", {"p_max_pa": 2e6}, "p_max_pa"),
+    ("sim_node", {"mode": "lockstep", "clock_rate_hz": 0.0}, "clock_rate_hz"),
     ("controller_node", {"k2": 1.5}, "k2"),
     ("controller_node", {"control_rate_hz": 500}, "control_rate_hz"),
     ("trajectory_node", {"amplitude_rad": [1.0, 2.0, 3.0]}, "amplitude_rad"),

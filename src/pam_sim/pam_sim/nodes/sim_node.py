@@ -18,8 +18,10 @@ Modes (parameter ``mode``)
     Deterministic and as fast as the loop allows. The node owns time (publishes
     ``/clock``; stamps are simulation time k·T_s). It publishes ``joint_states`` for
     t_k and waits; each *accepted* pressure command advances it exactly one period to
-    t_{k+1} and it publishes ``/clock``, ``joint_states`` and ``muscle_pressures``.
-    Before the first accepted command it waits at t_0, republishing the state every
+    t_{k+1} and it publishes ``joint_states`` and ``muscle_pressures``; ``/clock`` goes
+    out at ``clock_rate_hz`` of simulation time (default 100 Hz, every 10th step at 1 kHz;
+    always at t_0 and at the end of the run), since each one wakes every ``use_sim_time``
+    node, and no node needs it per step: the controller follows the states' stamps. Before the first accepted command it waits at t_0, republishing the state every
     ``watchdog_timeout_s`` so late-joining controllers get it. The watchdog stays on
     the wall clock: once started, if no command is accepted for
     ``watchdog_timeout_s`` (controller dead, stuck or sending garbage) or the e-stop
@@ -71,6 +73,11 @@ DURATION: Final = ParamSpec(
     "Simulated time after which the node exits with code 0 (0 = run until stopped)", "s",
     min=0.0, max=1e6, read_only=True,
 )
+CLOCK_RATE: Final = ParamSpec(
+    "clock_rate_hz", "double", 100.0,
+    "Rate of /clock in lockstep, in simulation time (every step where it is at least control_rate_hz)", "Hz",
+    min=0.0, max=1e6, min_exclusive=True, read_only=True,
+)
 _NS: Final[int] = 1_000_000_000
 
 
@@ -81,7 +88,7 @@ class SimNode(PressureNode):
     APPLY_FAULTS = (ValueError, ArithmeticError)  # the plant left its domain (cannot, with its stops) or blew up
 
     def __init__(self, node_name: str = "sim_node", **node_options: Any) -> None:
-        super().__init__(node_name, ("mode",), (DURATION,), **node_options)
+        super().__init__(node_name, ("mode",), (DURATION, CLOCK_RATE), **node_options)
 
     # ------------------------------------------------------------------ PressureNode hooks
     def configure(self, cfg: Mapping[str, Any], defaults: Mapping[str, Any]) -> int:
@@ -96,6 +103,9 @@ class SimNode(PressureNode):
         self._lockstep = self._mode == "lockstep"
         duration = params["duration_s"]
         self._end_k = max(1, round(duration / self.period_s)) if duration > 0 else None
+        # /clock every that many steps: each message wakes every use_sim_time node (1.3–1.7 ms of
+        # CPU per message in the trajectory node on a slow machine, docs/nodes.md)
+        self._clock_every = max(1, round(1.0 / (params["clock_rate_hz"] * self.period_s)))
         self._x = self._plant.initial_state(self._true.q0, self._true.qd0, self.guard.p0)
         self._k = 0
         self._t0_ns = 0 if self._lockstep else self.get_clock().now().nanoseconds
@@ -216,9 +226,10 @@ class SimNode(PressureNode):
         return self._k * self.period_s
 
     def _publish(self, command: np.ndarray) -> None:
-        """Publish /clock (lockstep), joint_states and muscle_pressures for the current state."""
+        """Publish joint_states and muscle_pressures for the current state, and /clock
+        (lockstep) at t_0, every ``clock_rate_hz`` of simulation time and at the end of the run."""
         stamp = self.stamp()
-        if self._pub_clock is not None:
+        if self._pub_clock is not None and (self._k % self._clock_every == 0 or self._k == self._end_k):
             self._pub_clock.publish(self._clock_msg(clock=stamp))
         q, qd, _ = self._plant.split(self._x)
         pressures, torque = self._plant.feedback(self._x, command)
