@@ -561,6 +561,14 @@ def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limi
             probe.spin_for(0.05)
         assert text in graph.output("controller_node"), graph.output("controller_node")[-800:]
     assert graph.alive("controller_node"), graph.output("controller_node")[-800:]
+    # a peer the reliable state reader cannot connect to is reported (pam_interfaces.endpoint_watch,
+    # which replaces rclpy's per-endpoint QoS event handlers in every node run_node starts)
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    probe.node.create_publisher(JointState, topics.JOINT_STATES, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    text = "on '/joint_states' has a QoS incompatible with this node's subscription (ERROR: Best effort publisher"
+    assert probe.spin_until(lambda: text in graph.output("controller_node"), START_TIMEOUT_S), (
+        graph.output("controller_node")[-800:])
 
 
 INVALID_STARTS = [

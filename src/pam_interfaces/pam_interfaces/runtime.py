@@ -2,7 +2,9 @@
 
 :func:`run_node` is the body of every node's ``main()``: it turns an invalid
 parameter into one clear line on stderr and exit code 2 *before* the node creates
-any publisher, moves every object that exists once the node is built into the garbage
+any publisher, checks the node's peers for incompatible QoS and types from the graph instead
+of rclpy's per-endpoint event handlers (:mod:`pam_interfaces.endpoint_watch`), moves every
+object that exists once the node is built into the garbage
 collector's permanent generation (``gc.freeze``), requests the node's ``realtime_priority`` (:mod:`pam_interfaces.scheduling`), spins a
 ``SingleThreadedExecutor``, survives a callback that raises
 (logged rate-limited, that message dropped), and shuts down cleanly on
@@ -19,6 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final, Protocol
 
+from pam_interfaces.endpoint_watch import watch_endpoints
 from pam_interfaces.rate_limit import RateLimiter
 from pam_interfaces.scheduling import PRIORITY_PARAMETER, request_fifo
 
@@ -122,6 +125,7 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
         except _startup_errors() as exc:
             print(f"{name}: invalid parameter or configuration: {exc}", file=sys.stderr, flush=True)
             return EXIT_INVALID
+        watch_endpoints(node)
         # what exists now (modules, the node, its buffers) is moved out of the collector's
         # reach: a full collection over it took 38 ms (a slow machine), 8 periods at 200 Hz
         gc.freeze()
