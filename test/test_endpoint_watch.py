@@ -49,8 +49,9 @@ def test_a_peer_with_incompatible_qos_or_another_type_is_reported_once_and_a_com
         node.create_subscription(JointState, topics.JOINT_STATES, lambda m: None, qos_for(topics.JOINT_STATES).to_rclpy())
         node.create_publisher(Float64MultiArray, topics.PRESSURE_COMMANDS,
                               publisher_qos(topics.PRESSURE_COMMANDS).to_rclpy())
+        node.create_publisher(Float64MultiArray, topics.MUSCLE_PRESSURES, publisher_qos(topics.MUSCLE_PRESSURES).to_rclpy())
         handlers = [h for e in (*node.publishers, *node.subscriptions) for h in e.event_handlers]
-        assert len(handlers) >= 4, "rclpy's two default handlers per endpoint"
+        assert len(handlers) >= 6, "rclpy's two default handlers per endpoint"
         watch = watch_endpoints(node)
         assert not any(isinstance(w, EventHandler) for w in node.waitables)  # none left in the wait set
 
@@ -58,7 +59,13 @@ def test_a_peer_with_incompatible_qos_or_another_type_is_reported_once_and_a_com
         best_effort = peer.create_publisher(JointState, topics.JOINT_STATES,
                                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         peer.create_subscription(String, topics.PRESSURE_COMMANDS, lambda m: None, 10)
+        # compatible peers of each role, with the graph's spelling of their QoS on both sides
+        peer.create_subscription(Float64MultiArray, topics.MUSCLE_PRESSURES, lambda m: None,
+                                 qos_for(topics.MUSCLE_PRESSURES).to_rclpy())
+        peer.create_subscription(Float64MultiArray, topics.MUSCLE_PRESSURES, lambda m: None, 10)
         # the peer's node name reaches the graph after its endpoints
+        assert wait_for(lambda: node.count_subscribers(topics.MUSCLE_PRESSURES) == 2
+                        and node.count_publishers(topics.JOINT_STATES) == 2)  # every peer discovered
         found = wait_for(lambda: (m := mismatches(node)) and len(m) >= 2 and all(x.named for x in m.values()) and m)
         assert sorted(k[1:2] + k[3:] for k in found) == [("publisher", "type"), ("subscription", "qos")], found
         lines = sorted(m.text for m in found.values())

@@ -8,7 +8,8 @@ handlers per node; without them it used 0.80× the CPU per step (docs/nodes.md, 
 :func:`watch_endpoints` takes them out of the node's wait set and checks the same two
 conditions from the ROS graph instead, every :data:`WATCH_PERIOD_S` of the steady clock, for
 every publisher and subscription of the node (the contract topics, ``/parameter_events``,
-``/clock``): a peer's QoS is judged by ``rclpy.qos.qos_check_compatible``, its type by name.
+``/clock``): a peer's QoS is judged by ``rclpy.qos.qos_check_compatible`` against the
+endpoint's own QoS as the graph reports it (both spelled the same way), its type by name.
 Each mismatch is logged once as a warning, within one or two periods of the peer's discovery
 (the handlers logged at once). Plain rclpy (no ROS import at module level).
 """
@@ -27,10 +28,12 @@ def type_name(msg_type: Any) -> str:
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
-def _endpoints(node: Any) -> list[tuple[str, Any, Any]]:
-    """(role, endpoint, graph query for its peers) of every publisher and subscription of ``node``."""
-    return ([("publisher", p, node.get_subscriptions_info_by_topic) for p in node.publishers]
-            + [("subscription", s, node.get_publishers_info_by_topic) for s in node.subscriptions])
+def _endpoints(node: Any) -> list[tuple[str, Any, Any, Any]]:
+    """(role, endpoint, graph query for endpoints of that role, for its peers) of every publisher
+    and subscription of ``node``."""
+    pubs, subs = node.get_publishers_info_by_topic, node.get_subscriptions_info_by_topic
+    return ([("publisher", p, pubs, subs) for p in node.publishers]
+            + [("subscription", s, subs, pubs) for s in node.subscriptions])
 
 
 class Mismatch(NamedTuple):
@@ -48,9 +51,16 @@ def mismatches(node: Any) -> dict[tuple[Any, ...], Mismatch]:
     from rclpy.qos import QoSCompatibility, qos_check_compatible
 
     found: dict[tuple[Any, ...], Mismatch] = {}
-    for role, endpoint, peers_of in _endpoints(node):
+    name, namespace = node.get_name(), node.get_namespace()
+    for role, endpoint, same_role, peers_of in _endpoints(node):
         topic = endpoint.topic_name
         own = type_name(endpoint.msg_type)
+        # the endpoint's QoS as the graph reports it: a profile built here spells "default" deadline
+        # and lease as 0 where the graph's spell "infinite", and rmw's check tells those apart
+        mine = [e.qos_profile for e in same_role(topic)
+                if e.node_name == name and e.node_namespace == namespace and e.topic_type == own]
+        if not mine:
+            continue  # not in this participant's graph cache yet
         for peer in peers_of(topic):
             named = peer.node_name != _UNKNOWN
             who = f"{peer.node_namespace.rstrip('/')}/{peer.node_name}" if named else "a participant without node name"
@@ -60,8 +70,7 @@ def mismatches(node: Any) -> dict[tuple[Any, ...], Mismatch]:
                     f"{who} on '{topic}' uses type {peer.topic_type}, this node's {role} {own}: no messages pass "
                     "between them", named)
                 continue
-            pub_qos, sub_qos = ((endpoint.qos_profile, peer.qos_profile) if role == "publisher"
-                                else (peer.qos_profile, endpoint.qos_profile))
+            pub_qos, sub_qos = (mine[0], peer.qos_profile) if role == "publisher" else (peer.qos_profile, mine[0])
             compatibility, reason = qos_check_compatible(pub_qos, sub_qos)
             if compatibility == QoSCompatibility.ERROR:
                 found[key + ("qos",)] = Mismatch(
