@@ -40,7 +40,7 @@ from typing import Any, Final
 import numpy as np
 
 from pam_interfaces import topics
-from pam_interfaces.diagnostics import Level, make_array, make_status
+from pam_interfaces.diagnostics import DIAGNOSTICS_PERIOD_S, Level, make_array, make_status
 from pam_interfaces.layout import MessageError, pack_pressures, unpack_desired, unpack_joint_state
 from pam_interfaces.node_support import config_defaults, declare, joint_names, node_config
 from pam_interfaces.params import ParamSpec
@@ -67,7 +67,6 @@ TRAJECTORY_WAIT: Final = ParamSpec(
     "holds position instead", "s", min=0.0, max=60.0, read_only=True,
 )
 WAIT_POLL_S: Final[float] = 0.005
-DIAGNOSTICS_PERIOD_S: Final[float] = 1.0
 
 
 class ControllerNode(Node):

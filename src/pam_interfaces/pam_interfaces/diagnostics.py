@@ -8,13 +8,18 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from enum import IntEnum
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-__all__ = ["Level", "format_value", "guard_level", "make_array", "make_guard_status", "make_status"]
+__all__ = ["DIAGNOSTICS_PERIOD_S", "Level", "format_value", "guard_level", "make_array", "make_guard_status",
+           "make_status"]
+
+DIAGNOSTICS_PERIOD_S: Final[float] = 1.0
+"""Period [s] of every node's ``/diagnostics`` report (steady clock; the trajectory node's
+follows its node clock, i.e. simulation time with ``use_sim_time``)."""
 
 
 class Level(IntEnum):

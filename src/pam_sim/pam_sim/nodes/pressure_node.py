@@ -61,7 +61,7 @@ import numpy.typing as npt
 
 from pam_interfaces import topics
 from pam_interfaces.command_guard import CommandGuard, GuardState
-from pam_interfaces.diagnostics import Level, make_array, make_guard_status, make_status
+from pam_interfaces.diagnostics import DIAGNOSTICS_PERIOD_S, Level, make_array, make_guard_status, make_status
 from pam_interfaces.guard_io import create_guard_services, offer_message, warn_decision
 from pam_interfaces.node_support import config_defaults, declare, joint_names, node_config
 from pam_interfaces.params import ParamSpec
@@ -76,7 +76,6 @@ GUARD_PARAMETERS: Final = (
     "joint_names", "control_rate_hz", "p0_pa", "p_min_pa", "p_max_pa", "watchdog_timeout_s", "safe_state",
 )
 """Schema parameters every pressure-applying node declares (read-only)."""
-DIAGNOSTICS_PERIOD_S: Final[float] = 1.0
 GRAPH_POLL_S: Final[float] = 0.2
 """Interval of the commander count [s] (steady clock): a second commander is seen within
 this plus the DDS discovery time (docs/interfaces.md states the measured figure)."""

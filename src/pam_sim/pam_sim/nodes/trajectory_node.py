@@ -29,7 +29,7 @@ from typing import Any, Final
 import numpy as np
 
 from pam_interfaces import topics
-from pam_interfaces.diagnostics import Level, make_array, make_status
+from pam_interfaces.diagnostics import DIAGNOSTICS_PERIOD_S, Level, make_array, make_status
 from pam_interfaces.layout import pack_desired
 from pam_interfaces.node_support import config_defaults, declare, joint_names, node_config
 from pam_interfaces.params import ParameterError, ParamSpec
@@ -115,7 +115,7 @@ class TrajectoryNode(Node):
             JointTrajectory, topics.DESIRED_TRAJECTORY, qos_for(topics.DESIRED_TRAJECTORY).to_rclpy())
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS).to_rclpy())
         self.create_timer(p["publish_period_s"], self._on_timer)
-        self.create_timer(1.0, self._on_diagnostics)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
         self._publish_until(self._now())
         self.get_logger().info(
             f"streaming a {self._kind} reference for {list(self._names)} on a {p['control_rate_hz']:g} Hz grid, "
