@@ -202,12 +202,12 @@ def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s
 def lockstep_run(config: Path, duration_s: float, sim: dict) -> tuple[float, float]:
     """One lockstep run of ``duration_s`` simulated seconds with extra simulator parameters
     ``sim``: (steps/s, median of the simulator's full 1 s windows; graph CPU [s] per step)."""
+    from pam_sim.scenario import load_scenario
+
     reports, cpu_s = run_graph(config, "lockstep", duration_s, {"sim_node": {"watchdog_timeout_s": 2.0, **sim}},
                                timeout_s=60 + 20 * duration_s)
     rates = [number(r, "steps_per_s") for r in reports if r.get("self_paced") == "false"]
     steady = rates[1:-1] or rates  # the first and last windows are partial
-    from pam_sim.scenario import load_scenario
-
     steps = round(duration_s * load_scenario(config).settings.rate_hz)  # the run's, when it finishes
     return (statistics.median(steady) if steady else float("nan")), cpu_s / steps
 
@@ -321,6 +321,8 @@ def main() -> int:
                         help="R more lockstep runs with /clock at every step, alternated with R at the default "
                              "clock_rate_hz (ratios of steps/s and graph CPU per step)")
     args = parser.parse_args()
+    if args.clock_ab < 0:
+        parser.error("--clock-ab must be >= 0")
     if args.echo:
         return echo()
     compute, compute_cpu = step_compute_s(args.config)
