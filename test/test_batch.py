@@ -1,5 +1,6 @@
 """Batch runner: agreement with single runs, chunking/workers/shards, retirement of failed runs."""
 import copy
+import pickle
 
 import numpy as np
 import pytest
@@ -140,6 +141,23 @@ def test_chunks_workers_and_shards_give_the_same_runs(short_mc, tmp_path):
         np.testing.assert_array_equal(other.index, whole.index)
         for key, value in whole.metrics.items():
             np.testing.assert_array_equal(other[key], value, err_msg=key)  # bit for bit: a seed reproduces
+
+
+@pytest.mark.slow
+def test_a_scenario_that_ran_on_the_float_path_still_goes_to_worker_processes(short_mc):
+    # a single run keeps the float form of the manipulator (its force model as closures) on the
+    # scenario's manipulator; bench_batch.py's single run followed by a 2-process batch failed on
+    # pickling it
+    sc, draws = short_mc
+    sc = sc.replace(duration_s=0.05)
+    alone = sc.run()
+    copied = pickle.loads(pickle.dumps(sc))
+    again = copied.run()
+    np.testing.assert_array_equal(again.q, alone.q)  # the copy rebuilds its float form, same run
+    parallel, serial = run_batch(sc, draws, workers=2, chunk_size=4), run_batch(sc, draws, workers=1)
+    np.testing.assert_array_equal(parallel.index, serial.index)
+    for key, value in serial.metrics.items():
+        np.testing.assert_array_equal(parallel[key], value, err_msg=key)
 
 
 def test_diverging_run_is_retired_without_disturbing_the_others(paper_cfg):

@@ -6,7 +6,7 @@ units: q [rad], pressures [Pa gauge], forces [N], torques [N·m].
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Final, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -16,6 +16,11 @@ from .geometry import FloatArray
 from .joint import AntagonisticJoint
 from .memo import repeat_memo
 from .muscle import Muscle
+
+
+SCALAR_FORM_KEY: Final[str] = "_scalar_form"
+"""Attribute under which :class:`~pam_model.scalar_manipulator.ScalarManipulator` keeps a
+manipulator's float form on it (not pickled)."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,12 @@ class PamManipulator:
             raise ValueError(f"pre_contraction must be (..., {n}) values in [0, muscle length) m, got {self.pre_contraction!r}")
         object.__setattr__(self, "_pre", pre)
         object.__setattr__(self, "_sign", np.array([-1.0, 1.0]))
+
+    def __getstate__(self) -> dict:
+        """Pickled without the float form a per-step caller keeps on it
+        (:meth:`pam_model.scalar_manipulator.ScalarManipulator.build`): its force model is made of
+        closures, and a copy in another process builds its own when first needed."""
+        return {k: v for k, v in self.__dict__.items() if k != SCALAR_FORM_KEY}
 
     @classmethod
     def paper(cls) -> "PamManipulator":

@@ -14,7 +14,7 @@ import math
 from typing import Optional, Sequence
 
 from .force_models import scalar_force_model
-from .manipulator import PamManipulator
+from .manipulator import SCALAR_FORM_KEY, PamManipulator
 from .scalar_arm import ScalarArm
 
 
@@ -59,10 +59,10 @@ class ScalarManipulator:
         """
         if manipulator.pre_contractions.ndim != 1 or scalar_force_model(manipulator.muscles.force_model) is None:
             return None
-        kept = manipulator.__dict__.get("_scalar_form")
+        kept = manipulator.__dict__.get(SCALAR_FORM_KEY)
         if kept is None:
             kept = cls(manipulator)
-            object.__setattr__(manipulator, "_scalar_form", kept)
+            object.__setattr__(manipulator, SCALAR_FORM_KEY, kept)
         return kept
 
     def gain_and_offset(self, q: Sequence[float]) -> tuple[list[float], list[float]]:
