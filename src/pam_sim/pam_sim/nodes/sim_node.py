@@ -21,7 +21,8 @@ Modes (parameter ``mode``)
     t_{k+1} and it publishes ``joint_states`` and ``muscle_pressures``; ``/clock`` goes
     out at ``clock_rate_hz`` of simulation time (default 100 Hz, every 10th step at 1 kHz;
     always at t_0 and at the end of the run), since each one wakes every ``use_sim_time``
-    node, and no node needs it per step: the controller follows the states' stamps. Before the first accepted command it waits at t_0, republishing the state every
+    node, and no node needs it per step: the controller follows the states' stamps.
+    Before the first accepted command it waits at t_0, republishing the state every
     ``watchdog_timeout_s`` so late-joining controllers get it. The watchdog stays on
     the wall clock: once started, if no command is accepted for
     ``watchdog_timeout_s`` (controller dead, stuck or sending garbage) or the e-stop
