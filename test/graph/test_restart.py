@@ -1,33 +1,29 @@
 """A simulator, controller or trajectory node SIGKILLed and started again rejoins the run, every time.
 
 Each test kills one node of a running graph and starts it again, :data:`RESTARTS` times in a row,
-and holds that every one rejoins, with a median within :data:`MEDIAN_BOUND_S` (the aim, every one
-within :data:`REJOIN_S` = 2 s, is printed as a count and not met every time: an answer the
-controller sent before the new simulator's command reader matched it is lost, and sent again
-only after ``REANSWER_S``; 12-20 of 20 within 2 s, the longest 1.2-4.4 s, on 2 shared cores at
-load 5-14). The rejoin is counted from the moment the new node is ready (its
-start-up log line; Python's start-up before it is printed, not held: it is the machine's load). The
-moments come from the nodes' log stamps (``RCUTILS_CONSOLE_OUTPUT_FORMAT`` with ``{time}``, the
-system clock) and the probe's receive times on the same clock. Every wait is bounded.
+and holds that every one rejoins within :data:`REJOIN_S` = 2 s. The rejoin is counted from the
+moment the new node is ready (its start-up log line; Python's start-up before it is the machine's
+load). The moments come from the nodes' log stamps (``RCUTILS_CONSOLE_OUTPUT_FORMAT`` with
+``{time}``, the system clock) and the probe's receive times on the same clock. Every wait is bounded.
 
-What made restarts slow (measured here beside the running graph, 2 shared cores): a restarted
-participant met the running ones only at their periodic announcement (Fast DDS: every 3 s), and
-a running controller's first command to a new simulator, though both sides had matched, waited in
-the new reader for the writer's next heartbeat (Fast DDS: every 3 s), which tells a new reader
-which earlier samples it will never get; a command written before the writer had matched the new
-reader was never delivered, and the controller sent it again only after ``REANSWER_S`` (1 s).
-Restarted simulators waited 2.2-11 s for their first command (10 of 20 within 2 s in one row).
-Now the nodes' profile (``pam_interfaces.runtime.discovery``) announces every 0.5 s and
-heartbeats every 100 ms; the controller sends its first answer of a time line again at once when
-a reader has been matched since; a lockstep simulator republishes the state it waits at once a
-new commander appears (a restarted controller never got it otherwise: it was published,
-volatile, before the controller matched); a restarted trajectory node publishes from its first
-``/clock`` on.
+What made restarts slow (measured here beside the running graph, 2 shared cores):
+
+* a restarted participant met the running ones only at their periodic announcement (Fast DDS:
+  every 3 s): the nodes' profile announces every 0.5 s;
+* Fast DDS gave the restarted process the killed one's participant id, hence its ports, while the
+  running participants still held the dead one: their samples reached the new readers only
+  1.6-3.3 s after the start, though both sides had matched (a restarted simulator waited up to
+  2.4 s for its first command). Each process now claims an id of its own
+  (``pam_interfaces.runtime.discovery``);
+* a command written before the writer had matched the new reader was never delivered: the
+  controller sends its first answer of a time line again when a reader has been matched since;
+* a restarted controller never got the state the run waits at (published, volatile, before it
+  matched): a lockstep simulator republishes it once a new commander appears;
+* a restarted trajectory node publishes from its first ``/clock`` on.
 """
 import re
 import signal
 
-import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -44,10 +40,7 @@ pytestmark = pytest.mark.ros
 
 RESTARTS = 20
 REJOIN_S = 2.0
-"""The aim [s]: the longest a restarted node should take, from ready, until the run goes on with it
-(printed as a count of the restarts within it; not met every time: see the module docstring)."""
-MEDIAN_BOUND_S = 3.0
-"""What the test holds [s]: the median rejoin of the 20 (each one must rejoin, within START_TIMEOUT_S)."""
+"""The longest [s] a restarted node may take, from ready, until the run goes on with it."""
 WATCHDOG_S = 10.0
 """The simulator's watchdog [s] (its schema's highest): above a start-up, so a slow one never makes the
 run self-paced (which an assertion would show)."""
@@ -102,17 +95,22 @@ def wait_ready(graph, probe, name, **parameters):
 
 
 def report(kind, rejoins):
-    print(f"{kind} restarts rejoined after {sorted(round(w, 3) for w in rejoins)} s; "
-          f"{sum(w <= REJOIN_S for w in rejoins)} of {len(rejoins)} within {REJOIN_S:g} s")
+    """Print the rejoin times [s] and hold that every one is within :data:`REJOIN_S`."""
+    text = (f"{kind} restarts rejoined after {sorted(round(w, 3) for w in rejoins)} s; "
+            f"{sum(w <= REJOIN_S for w in rejoins)} of {len(rejoins)} within {REJOIN_S:g} s")
+    print(text)
+    assert max(rejoins) <= REJOIN_S, text
 
 
 @pytest.mark.slow
 def test_a_sigkilled_lockstep_simulator_started_again_rejoins_every_time(graph, probe, timed_logs):  # noqa: F811 - imported pytest fixture
     """From the new simulator's ready line to its line that the first command came.
 
-    Checked by naming the profile before (30 initial announcements alone, Fast DDS's 3 s periodic
-    announcement and heartbeat) as the user's profile file: 19 of 20 within 2 s, the longest 6.1 s
-    (and the trajectory node's test: 15 of 20, the longest 2.9 s); the tests failed.
+    Checked by naming a copy of the profile without a participant id as the user's profile file
+    (the id claim reverted, the 5 s lease kept): the controller's test failed (the longest 3.1 s,
+    19 of 20), this one and the trajectory node's passed (1.7 and 1.1 s at the longest). With
+    Fast DDS's 20 s lease as well (the profile before): 19 of 20 within 2 s, the longest 2.0-2.4 s,
+    in two rows of three; the test failed.
     """
     states = probe.record(JointState, topics.JOINT_STATES)
     lockstep_graph(graph, probe, states)
@@ -132,7 +130,6 @@ def test_a_sigkilled_lockstep_simulator_started_again_rejoins_every_time(graph, 
         # running: states of the new time line beyond t_0 reach the probe
         assert probe.spin_until(lambda: any(stamp_s(m) > 0.01 for _, m in states[n0:]), START_TIMEOUT_S)
     report("simulator", rejoins)
-    assert np.median(rejoins) <= MEDIAN_BOUND_S, sorted(rejoins)
     for name in ("controller_node", "trajectory_node"):
         assert graph.alive(name), graph.output(name)
 
@@ -160,7 +157,6 @@ def test_a_sigkilled_controller_started_again_rejoins_the_lockstep_run_every_tim
         assert probe.spin_until(stepped, START_TIMEOUT_S), graph.output("sim_node")[-1500:]
         rejoins.append(resumed[k] - ready)
     report("controller", rejoins)
-    assert np.median(rejoins) <= MEDIAN_BOUND_S, sorted(rejoins)
     text = graph.output("sim_node")
     assert "NOT deterministic" not in text and "no longer deterministic" not in text, text[-1500:]
     assert graph.alive("sim_node") and graph.alive("trajectory_node")
@@ -195,11 +191,11 @@ def test_a_sigkilled_trajectory_node_started_again_rejoins_lockstep_every_time(g
 
         assert probe.spin_until(published, START_TIMEOUT_S), graph.output("trajectory_node")[-1500:]
         at, t_1 = float(first[0][0]), float(first[0][1])
-        assert t_1 > 0.0, "the new node's stream began at t = 0, not at the run's time"
+        assert t_1 > 0.0, ("the new node's stream began at t = 0, not at the run's time (the run was at "
+                           f"{max(stamp_s(m) for _, m in states):.3f} s):\n" + graph.output("trajectory_node")[-1500:])
         assert probe.spin_until(lambda: any(stamp_s(m) > t_1 + window for _, m in states[n0:]), START_TIMEOUT_S)
         waited = [t for t in log_times(graph.output("controller_node"), WAITED_LOG) if t > ready]
         rejoins.append(max([at, *waited[:1]]) - ready)
     report("trajectory node", rejoins)
-    assert np.median(rejoins) <= MEDIAN_BOUND_S, sorted(rejoins)
     assert "holding" not in graph.output("controller_node"), graph.output("controller_node")[-1500:]
     assert graph.alive("sim_node") and graph.alive("controller_node")

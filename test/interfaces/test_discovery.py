@@ -1,9 +1,22 @@
 """The participant profile every pam_arm process names before ``rclpy.init``."""
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ElementTree
 
 import pytest
 
-from pam_interfaces.runtime.discovery import PROFILE, PROFILE_VARIABLES, use_discovery_profile
+from pam_interfaces.runtime import discovery
+from pam_interfaces.runtime.discovery import (
+    LEASE_S,
+    PROFILE,
+    PROFILE_VARIABLES,
+    RESERVE_S,
+    claim_participant_id,
+    participant_profile,
+    release_participant_id,
+    use_discovery_profile,
+)
 
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
@@ -32,14 +45,85 @@ def test_participants_announce_and_writers_heartbeat_well_within_a_restart_budge
     assert duration_s(announcement) <= 0.5 and duration_s(heartbeat) <= 0.1  # a restart rejoins within 2 s
 
 
-def test_it_is_named_when_no_profile_file_is():
-    env = {}
+def test_the_profile_announces_a_lease_the_reservation_outlasts():
+    root = ElementTree.parse(PROFILE).getroot()
+    lease = root.find("f:participant/f:rtps/f:builtin/f:discovery_config/f:leaseDuration", NS)
+    assert duration_s(lease) == LEASE_S < RESERVE_S
+
+
+def dead_pid():
+    """Return the pid of a process that has ended (and been reaped)."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+@pytest.fixture
+def registry(tmp_path, monkeypatch):
+    monkeypatch.setattr(discovery, "registry_dir", lambda: tmp_path)
+    monkeypatch.setattr(discovery, "_claimed", {})
+    monkeypatch.setattr(discovery, "_port_free", lambda domain, k: True)
+    return tmp_path
+
+
+def test_live_processes_get_distinct_ids_and_a_released_one_is_handed_out_again(registry):
+    ids = [claim_participant_id(7, pid=os.getpid() if k == 0 else os.getppid(), directory=registry) for k in range(2)]
+    assert ids == [0, 1]
+    release_participant_id(7, 0, pid=os.getpid(), directory=registry)
+    assert claim_participant_id(7, pid=os.getpid(), now=0.0, directory=registry) == 0
+
+
+def test_a_dead_process_keeps_its_id_for_the_reservation_then_gives_it_back(registry):
+    """The restarted process must not get the killed one's id while the others still hold the dead participant."""
+    killed = dead_pid()
+    assert claim_participant_id(7, pid=killed, now=100.0, directory=registry) == 0
+    # the restart: its claim notices the death and takes another id
+    assert claim_participant_id(7, pid=os.getpid(), now=100.5, directory=registry) == 1
+    release_participant_id(7, 1, pid=os.getpid(), directory=registry)
+    assert claim_participant_id(7, pid=os.getpid(), now=100.5 + RESERVE_S - 0.1, directory=registry) == 1
+    release_participant_id(7, 1, pid=os.getpid(), directory=registry)
+    assert claim_participant_id(7, pid=os.getpid(), now=100.5 + RESERVE_S, directory=registry) == 0
+
+
+def test_ids_taken_by_other_programs_are_skipped_and_a_full_range_leaves_the_choice_to_fast_dds(registry, monkeypatch):
+    monkeypatch.setattr(discovery, "_port_free", lambda domain, k: k >= 3)
+    assert claim_participant_id(7, pid=os.getpid(), directory=registry) == 3
+    monkeypatch.setattr(discovery, "_port_free", lambda domain, k: False)
+    assert claim_participant_id(7, pid=os.getppid(), directory=registry) is None
+    env = {"ROS_DOMAIN_ID": "8"}
     use_discovery_profile(env)
-    assert env == {name: str(PROFILE) for name in PROFILE_VARIABLES}
+    assert env == {"ROS_DOMAIN_ID": "8", **{name: str(PROFILE) for name in PROFILE_VARIABLES}}
+
+
+def test_a_damaged_registry_counts_as_empty(registry):
+    (registry / "participants-domain7.json").write_text("{not json")
+    assert claim_participant_id(7, pid=os.getpid(), directory=registry) == 0
+    (registry / "participants-domain7.json").write_text('{"0": {"pid": "x"}, "1": 5}')
+    assert claim_participant_id(7, pid=os.getppid(), directory=registry) == 0
+
+
+def test_the_named_profile_sets_the_claimed_id_once_per_process(registry):
+    env = {"ROS_DOMAIN_ID": "9"}
+    use_discovery_profile(env)
+    path = env[PROFILE_VARIABLES[0]]
+    assert env == {"ROS_DOMAIN_ID": "9", **{name: path for name in PROFILE_VARIABLES}}
+    participant = ElementTree.parse(path).getroot().find("f:participant/f:rtps", NS)
+    assert participant.find("f:participantID", NS).text == "0"
+    assert participant.find("f:builtin/f:discovery_config/f:leaseDuration", NS) is not None  # the rest is PROFILE's
+    use_discovery_profile(env)  # again, or inherited by a child that is this process: no second claim
+    assert env[PROFILE_VARIABLES[0]] == path
+    assert participant_profile(0, registry) == registry / "fastdds_profile-0.xml"
+
+
+def test_a_profile_pam_arm_named_for_a_parent_is_replaced_by_the_child_own(registry):
+    env = {name: str(registry / "fastdds_profile-0.xml") for name in PROFILE_VARIABLES}
+    claim_participant_id(0, pid=os.getppid(), directory=registry)  # the parent holds id 0
+    use_discovery_profile(env)
+    assert env == {name: str(registry / "fastdds_profile-1.xml") for name in PROFILE_VARIABLES}
 
 
 @pytest.mark.parametrize("variable", PROFILE_VARIABLES)
 def test_a_profile_file_the_user_names_wins(variable):
     env = {variable: "/etc/my_fastdds.xml"}
-    use_discovery_profile(env)
+    use_discovery_profile(env)  # no claim either (nothing is written)
     assert env == {variable: "/etc/my_fastdds.xml"}

@@ -1,37 +1,199 @@
 """How a pam_arm process announces itself to the DDS graph (Fast DDS participant profile).
 
-Fast DDS announces a new participant 5 times, 100 ms apart, then every 3 s. Measured here
-(three nodes started together beside a running ``pam-arm record``, loopback only): in about
-half the starts the recorder discovered the simulator only at its first periodic
-announcement, 2.8-3.3 s late, so a volatile reader lost the first 3 s of ``joint_states``
-(they were published before it matched). With 30 announcements 100 ms apart (3 s) the same
-starts matched within 0.15 s in every try. A node restarted beside running ones met them only at
-their periodic announcement (every 3 s), and a reliable writer's first sample to a new reader
-waited there for the writer's next heartbeat (every 3 s; it tells a new reader which earlier
-samples it will never get): restarted simulators waited 2.2-11 s for their first command. Hence
-:data:`PROFILE` also announces every 0.5 s and gives every writer a 100 ms heartbeat.
+Two things made starts and restarts slow here (loopback only, 2 shared cores), and the profile
+mends both:
 
-:func:`use_discovery_profile` points Fast DDS at it, unless the user already names a profile
-file (``FASTRTPS_DEFAULT_PROFILES_FILE`` or ``FASTDDS_DEFAULT_PROFILES_FILE``): theirs wins.
-Every pam_arm process calls it before ``rclpy.init``; other middlewares ignore it.
+* **Late discovery.** Fast DDS announces a new participant 5 times, 100 ms apart, then every
+  3 s. In about half the starts of three nodes beside a running ``pam-arm record`` the recorder
+  discovered the simulator only at its first periodic announcement, 2.8-3.3 s late, so a volatile
+  reader lost the first 3 s of ``joint_states``. With 30 announcements 100 ms apart, then one
+  every 0.5 s, the same starts matched within 0.15 s in every try.
+* **A restarted process on a dead one's ports.** Fast DDS gives a new participant the lowest
+  free participant id, so a process started again after a SIGKILL takes the dead one's id and
+  UDP/shared-memory ports while the running participants still hold the dead one (until its
+  lease ends). Their samples then reached the new process's readers only 1.6-3.3 s after it
+  started, though both sides had matched within 0.4 s (plain rclpy, a reliable topic answered
+  sample by sample; with the dead participant's lease over before the new one started, or with
+  a fresh id: 0.002-0.43 s). The heartbeat period made no difference.
+
+So each process claims a participant id of its own in a small per-user registry
+(:func:`claim_participant_id`): free, not held by a live pam_arm process, and not held by a
+dead one within :data:`RESERVE_S` of its death being noticed (above :data:`LEASE_S`, the lease the
+profile announces, after which the others have dropped the dead participant). Ids stay below
+:data:`PARTICIPANT_IDS`: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` Fast DDS sends its
+announcements to the ports of ids 0-31 only, so two participants both above that never meet.
+A clean exit releases the id at once; a full registry leaves the choice to Fast DDS.
+
+:func:`use_discovery_profile` points Fast DDS at the profile with that id, unless the user already
+names a profile file (``FASTRTPS_DEFAULT_PROFILES_FILE`` or ``FASTDDS_DEFAULT_PROFILES_FILE``):
+theirs wins. A profile pam_arm named for a parent process (inherited by the nodes it starts) is
+not the user's: the child claims its own id. Every pam_arm process calls it before ``rclpy.init``;
+other middlewares ignore it.
 """
 from __future__ import annotations
 
+import atexit
 from collections.abc import MutableMapping
+import contextlib
+import fcntl
+import json
 import os
 from pathlib import Path
+import socket
+import tempfile
+import time
+from typing import Final
 
-__all__ = ["PROFILE", "PROFILE_VARIABLES", "use_discovery_profile"]
+__all__ = ["LEASE_S", "PARTICIPANT_IDS", "PROFILE", "PROFILE_VARIABLES", "RESERVE_S", "claim_participant_id",
+           "participant_profile", "use_discovery_profile"]
 
-PROFILE = Path(__file__).with_name("fastdds_profile.xml")
-"""The profile: Fast DDS's defaults but 30 initial announcements at 100 ms, then every 0.5 s, and
-a 100 ms writer heartbeat."""
-PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
+"""The profile: Fast DDS's defaults but 30 initial announcements at 100 ms, then every 0.5 s, a
+:data:`LEASE_S` lease and a 100 ms writer heartbeat; no participant id (Fast DDS chooses)."""
+PROFILE_VARIABLES: Final = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 """The variables Fast DDS (2.x: the first; 3.x: the second) reads its default profile file from."""
+PARTICIPANT_IDS: Final = 32
+"""Participant ids [0, 32) the registry hands out: those whose ports localhost discovery probes."""
+LEASE_S: Final = 5.0
+"""The participant lease [s] :data:`PROFILE` announces: the others drop a dead participant after it."""
+RESERVE_S: Final = 2 * LEASE_S
+"""How long [s] a dead process's id stays reserved after its death is first noticed."""
+_PORT_BASE, _DOMAIN_GAIN, _ID_GAIN, _METATRAFFIC_UNICAST = 7400, 250, 2, 10
+"""RTPS's well-known port mapping: an id's metatraffic unicast port is 7400 + 250·domain + 10 + 2·id."""
+
+
+def registry_dir() -> Path:
+    """Return the per-user directory of the id registry and the per-id profiles."""
+    return Path(tempfile.gettempdir()) / f"pam_arm-{os.getuid()}"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _port_free(domain: int, participant_id: int) -> bool:
+    """Whether no process (pam_arm or not) has bound the id's metatraffic unicast UDP port."""
+    port = _PORT_BASE + _DOMAIN_GAIN * domain + _METATRAFFIC_UNICAST + _ID_GAIN * participant_id
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return True
+
+
+def _read(path: Path) -> dict[str, dict[str, float | None]]:
+    """Return the registry ({id: {"pid": pid, "dead_since": time or None}}); a damaged one counts as empty."""
+    try:
+        data = json.loads(path.read_text() or "{}")
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(data, dict):
+        return {}
+    return {k: v for k, v in data.items() if isinstance(v, dict) and isinstance(v.get("pid"), int)}
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _write(path: Path, data: dict[str, dict[str, float | None]]) -> None:
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
+
+
+def claim_participant_id(domain: int, pid: int | None = None, now: float | None = None,
+                         directory: Path | None = None) -> int | None:
+    """Claim a participant id for process ``pid`` in ROS domain ``domain``; None when none is available.
+
+    The claim is released by :func:`release_participant_id` (at a clean exit) or, once ``pid`` has
+    died, :data:`RESERVE_S` after a later claim noticed it.
+    """
+    pid = os.getpid() if pid is None else pid
+    now = time.monotonic() if now is None else now
+    path = (registry_dir() if directory is None else directory) / f"participants-domain{domain}.json"
+    with _locked(path):
+        held = _read(path)
+        for key, entry in list(held.items()):
+            if entry["pid"] == pid or _alive(entry["pid"]):
+                continue
+            dead_since = entry.get("dead_since")
+            if dead_since is None or not isinstance(dead_since, (int, float)) or dead_since > now:
+                entry["dead_since"] = now
+            elif now - dead_since >= RESERVE_S:
+                del held[key]
+        chosen = next((k for k in range(PARTICIPANT_IDS) if str(k) not in held and _port_free(domain, k)), None)
+        if chosen is not None:
+            held[str(chosen)] = {"pid": pid, "dead_since": None}
+        _write(path, held)
+    return chosen
+
+
+def release_participant_id(domain: int, participant_id: int, pid: int | None = None,
+                           directory: Path | None = None) -> None:
+    """Give back ``participant_id`` if ``pid`` (default: this process) still holds it."""
+    pid = os.getpid() if pid is None else pid
+    path = (registry_dir() if directory is None else directory) / f"participants-domain{domain}.json"
+    with contextlib.suppress(OSError), _locked(path):
+        held = _read(path)
+        if held.get(str(participant_id), {}).get("pid") == pid:
+            del held[str(participant_id)]
+            _write(path, held)
+
+
+def participant_profile(participant_id: int, directory: Path | None = None) -> Path:
+    """Return the file of :data:`PROFILE` with ``participant_id`` set (written once per id, atomically)."""
+    directory = registry_dir() if directory is None else directory
+    path = directory / f"fastdds_profile-{participant_id}.xml"
+    if not path.exists():
+        element = f"<rtps>\n      <participantID>{participant_id}</participantID>"
+        text = PROFILE.read_text().replace("<rtps>", element, 1)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return path
+
+
+def _ours(named: str) -> bool:
+    """Whether a named profile file is one pam_arm named (for a parent process), not the user's."""
+    path = Path(named)
+    return path == PROFILE or path.parent == registry_dir()
+
+
+_claimed: dict[tuple[int, int], Path] = {}
+"""This process's profile per (pid, domain): a second call (or a forked child's) claims no second id."""
 
 
 def use_discovery_profile(environ: MutableMapping[str, str] = os.environ) -> None:
-    """Name :data:`PROFILE` in ``environ`` unless a profile file is already named there."""
-    if not any(environ.get(name) for name in PROFILE_VARIABLES):
-        for name in PROFILE_VARIABLES:
-            environ[name] = str(PROFILE)
+    """Name a participant profile in ``environ`` unless the user names one (module docstring)."""
+    named = [environ[name] for name in PROFILE_VARIABLES if environ.get(name)]
+    if named and not all(_ours(value) for value in named):
+        return
+    profile = PROFILE
+    try:
+        domain, pid = int(environ.get("ROS_DOMAIN_ID") or 0), os.getpid()
+        if (pid, domain) in _claimed:
+            profile = _claimed[pid, domain]
+        else:
+            participant_id = claim_participant_id(domain, pid)
+            if participant_id is not None:
+                profile = _claimed[pid, domain] = participant_profile(participant_id)
+                atexit.register(release_participant_id, domain, participant_id, pid)
+    except (OSError, ValueError):  # no writable temp dir, a bad ROS_DOMAIN_ID (rclpy says so): Fast DDS chooses
+        profile = PROFILE
+    for name in PROFILE_VARIABLES:
+        environ[name] = str(profile)

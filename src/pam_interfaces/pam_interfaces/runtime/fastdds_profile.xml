@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- pam_arm's default Fast DDS profile (pam_interfaces.runtime.discovery). Fast DDS's defaults but:
-     participants announce themselves 30 times at 100 ms (Fast DDS: 5), then every 0.5 s (3 s), and
-     reliable writers send a heartbeat every 100 ms (3 s) -->
+     participants announce themselves 30 times at 100 ms (Fast DDS: 5), then every 0.5 s (3 s), with
+     a 5 s lease (20 s), and reliable writers send a heartbeat every 100 ms (3 s). Each process uses a
+     copy with a participantID of its own (discovery.participant_profile) -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="pam_arm_participant" is_default_profile="true">
     <rtps>
@@ -11,6 +12,7 @@
             <count>30</count>
             <period><sec>0</sec><nanosec>100000000</nanosec></period>
           </initialAnnouncements>
+          <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>
           <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
         </discovery_config>
       </builtin>
