@@ -11,6 +11,7 @@ Two levels:
   recorder had reported as on disk (``--progress``) before it died.
 """
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -188,7 +189,7 @@ def test_every_single_byte_flip_of_an_mcap_bag_is_caught_or_harmless(tmp_path, c
     """Flip one byte at 60 spread offsets: verify must refuse the bag, or it must read back identical.
 
     Checked in a scratch copy without the chunk CRC-32 comparison of ``mcap_scan``: still passes (the
-    record and size checks catch these 60 flips too), so it does not demonstrate the CRC check alone.
+    record and size checks catch these 60 flips too); the next test demonstrates the CRC check alone.
     """
     bag, file = _closed_bag(tmp_path, "mcap")
     original = file.read_bytes()
@@ -210,3 +211,25 @@ def test_every_single_byte_flip_of_an_mcap_bag_is_caught_or_harmless(tmp_path, c
     capsys.readouterr()
     file.write_bytes(original)
     assert not silent, f"byte flips at {silent} changed the data without verify noticing"
+
+
+def test_a_flipped_bit_inside_a_message_value_is_caught_by_the_chunk_crc(tmp_path, capsys):
+    """A bit flipped in a joint position (every record and size still well formed): only the CRC can tell.
+
+    Checked in a scratch copy without the chunk CRC-32 comparison of ``mcap_scan``: verify then
+    reported the bag intact and the test failed.
+    """
+    from rclpy.serialization import serialize_message
+
+    bag, file = _closed_bag(tmp_path, "mcap")
+    original = file.read_bytes()
+    position = struct.pack("<d", 0.001 * 150)  # joint1's position in message 150 (little-endian CDR)
+    payload = serialize_message(pack_joint_state(["joint1"], [0.001 * 150], [0.0], [0.0], 0.001 * 150))
+    assert original.count(payload) == 1 and payload.count(position) == 1  # uncompressed chunks: found as written
+    offset = original.index(payload) + payload.index(position)
+    damaged = bytearray(original)
+    damaged[offset] ^= 0x01  # the lowest mantissa bit: a plausible value, no size or record changes
+    file.write_bytes(bytes(damaged))
+    assert cli.main(["bag", "verify", str(bag)]) == 1
+    assert "CRC-32 mismatch" in capsys.readouterr().err
+
