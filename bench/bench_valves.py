@@ -12,9 +12,12 @@
 * the same transports without a protocol stack (a raw loopback TCP echo of the same byte
   counts; a raw pty echo of one frame), measured in the same run, and the ratio
   backend / raw (protocol and library overhead);
+* the driver's own CPU time per period (this thread's, Python and system calls), apart from its
+  waits for the peer;
 * the Modbus TCP backend against a minimal peer that answers every request at once with fixed
-  values (no register bank, no protocol library): the client's own cost plus loopback, apart from
-  the simulated coupler's answer time (pymodbus's server, about 0.15 ms a period here);
+  values (no register bank, no protocol library): the client's own cost plus loopback, as against
+  a coupler that answers in hardware; the difference of the medians is the simulated coupler's own
+  answer time (pymodbus's server in Python);
 * time from a fault's injection to the backend raising: peer gone, answer stalled past
   ``timeout_s``, garbled frame (serial).
 
@@ -110,14 +113,20 @@ def child(target, kind):
     return proc, parent
 
 
-def period_us(backend, periods: int) -> np.ndarray:
-    out = np.empty(periods)
+def period_cost_us(backend, periods: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return µs per period (``apply`` + ``read``): wall time, and the CPU time of this thread in it."""
+    wall, cpu = np.empty(periods), np.empty(periods)
     for i in range(periods):
-        t = time.perf_counter_ns()
+        t, c = time.perf_counter_ns(), time.thread_time_ns()
         backend.apply(CMD)
         backend.read()
-        out[i] = (time.perf_counter_ns() - t) / 1e3
-    return out
+        wall[i], cpu[i] = (time.perf_counter_ns() - t) / 1e3, (time.thread_time_ns() - c) / 1e3
+    return wall, cpu
+
+
+def period_us(backend, periods: int) -> np.ndarray:
+    """Return wall µs per period (``apply`` + ``read``)."""
+    return period_cost_us(backend, periods)[0]
 
 
 def raw_tcp_us(periods: int) -> np.ndarray:
@@ -222,14 +231,18 @@ def main() -> int:
     mock = open_backend({"backend": "mock"})
     figure("valves.mock_period_p50_us", np.median(period_us(mock, args.periods)), "us/period")
     raw = {"modbus": raw_tcp_us(args.periods), "serial": raw_pty_us(args.periods)}
+    periods = {}
     for kind in ("modbus", "serial"):
         peer = PeerProcess(kind, N_JOINTS)
         backend = open_backend(peer.valves_config(timeout_s=2.0))  # a slow period is measured, not a fault
         period_us(backend, 50)  # warm up
-        t = period_us(backend, args.periods)
+        t, cpu = period_cost_us(backend, args.periods)
         backend.close()
         peer.close()
         p50, p99 = np.percentile(t, [50, 99])
+        periods[kind] = p50
+        figure(f"valves.{kind}_client_cpu_p50_us", np.median(cpu), "us/period (the driver's CPU: Python + system calls)")
+        figure(f"valves.{kind}_client_cpu_p99_us", np.percentile(cpu, 99), "us/period (the driver's CPU)")
         figure(f"valves.{kind}_period_p50_us", p50, "us/period (apply + read, 4 muscles)")
         figure(f"valves.{kind}_period_p99_us", p99, f"us/period (target <= {TARGET_US[kind]:g})")
         figure(f"valves.{kind}_sustained_rate_hz", 1e6 / p99, "Hz (1 / p99)")
@@ -240,6 +253,8 @@ def main() -> int:
     p50, p99 = np.percentile(minimal, [50, 99])
     figure("valves.modbus_minimal_peer_period_p50_us", p50, "us/period (fixed answers: client + loopback)")
     figure("valves.modbus_minimal_peer_period_p99_us", p99, f"us/period (target <= {TARGET_US['modbus']:g})")
+    figure("valves.modbus_coupler_answer_p50_us", periods["modbus"] - p50,
+           "us/period (the simulated coupler's answers beyond fixed ones: period p50 - minimal peer p50)")
     for kind, faults in (("modbus", ("stop", "stall")), ("serial", ("stop", "silent", "garble"))):
         for fault in faults:
             name = {"stop": "peer_gone", "stall": "timeout", "silent": "timeout", "garble": "garbled"}[fault]

@@ -17,6 +17,7 @@ this module, which is why it lives in the package rather than under test/.
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 import os
 import select
 import socket
@@ -139,6 +140,53 @@ class _LoopThread:
         self._thread.join(5.0)
 
 
+def _lean_server(server_class: type, stall_s: Callable[[], float]) -> type:
+    """Return ``server_class`` (pymodbus) whose connections answer with less work per request.
+
+    * pymodbus's handler schedules each decoded request with ``run_coroutine_threadsafe`` from the
+      loop's own thread: a write to the loop's self-pipe and one more ``epoll`` turn per request. The
+      request coroutine never suspends here (the datastore action awaits nothing), so it is run to its
+      end at once; an answer delayed by ``stall_s()`` [s] > 0 is run that much later.
+    * The answers of one loop turn (a period's pipelined requests) leave in one socket write, so the
+      client wakes once for them, as from a coupler that answers a received frame at once.
+    """
+    from pymodbus.server.requesthandler import ServerRequestHandler
+
+    class Handler(ServerRequestHandler):
+        _out: list[bytes] | None = None
+
+        def handle_later(self, pdu: Any, addr: Any) -> None:
+            if delay := stall_s():
+                self.loop.call_later(delay, self._answer, pdu, addr)
+            else:
+                self._answer(pdu, addr)
+
+        def _answer(self, pdu: Any, addr: Any) -> None:
+            coroutine = self.handle_request(pdu, addr)
+            try:
+                coroutine.send(None)
+            except StopIteration:
+                return
+            coroutine.close()
+            raise RuntimeError("the simulated coupler's request handler suspended (it must not await)")
+
+        def send(self, data: bytes, addr: Any = None) -> None:
+            if self._out is None:
+                self._out = []
+                self.loop.call_soon(self._flush, addr)
+            self._out.append(data)
+
+        def _flush(self, addr: Any) -> None:
+            data, self._out = b"".join(self._out or ()), None
+            super().send(data, addr)
+
+    class Server(server_class):  # type: ignore[misc, valid-type]
+        def callback_new_connection(self) -> Any:
+            return Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
+
+    return Server
+
+
 class ModbusRegulatorPeer:
     """A :class:`RegulatorBank` behind a pymodbus Modbus TCP server on 127.0.0.1.
 
@@ -168,9 +216,10 @@ class ModbusRegulatorPeer:
         device = SimDevice(id=0, simdata=[SimData(0, count=_BANK_SIZE, values=0, datatype=DataType.REGISTERS)],
                            action=self._action)
         self._thread = _LoopThread()
+        server_class = _lean_server(ModbusTcpServer, lambda: self.stall_s)
 
         async def make() -> Any:
-            server = ModbusTcpServer(device, address=("127.0.0.1", self.port))
+            server = server_class(device, address=("127.0.0.1", self.port))
             await server.serve_forever(background=True)
             return server
 
@@ -179,8 +228,6 @@ class ModbusRegulatorPeer:
     async def _action(self, fc: int, start: int, address: int, count: int, registers: list[int],
                       values: list[int] | None) -> None:
         self.requests += 1
-        if self.stall_s:
-            await asyncio.sleep(self.stall_s)
         sp, fb, wd = (MODBUS_MAP[k]["address"] for k in ("setpoint", "feedback", "watchdog"))
         if values is not None and address == wd:
             self.bank.watchdog_s = values[0] / 1000.0
