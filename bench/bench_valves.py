@@ -241,7 +241,7 @@ def main() -> int:
         peer.close()
         p50, p99 = np.percentile(t, [50, 99])
         periods[kind] = p50
-        figure(f"valves.{kind}_client_cpu_p50_us", np.median(cpu), "us/period (the driver's CPU: Python + system calls)")
+        figure(f"valves.{kind}_client_cpu_p50_us", np.median(cpu), "us/period (the driver's CPU: Python + syscalls)")
         figure(f"valves.{kind}_client_cpu_p99_us", np.percentile(cpu, 99), "us/period (the driver's CPU)")
         figure(f"valves.{kind}_period_p50_us", p50, "us/period (apply + read, 4 muscles)")
         figure(f"valves.{kind}_period_p99_us", p99, f"us/period (target <= {TARGET_US[kind]:g})")

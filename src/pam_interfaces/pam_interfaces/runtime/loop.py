@@ -6,7 +6,8 @@ any publisher, checks the node's peers for incompatible QoS and types from the g
 of rclpy's per-endpoint event handlers (:mod:`pam_interfaces.runtime.endpoint_watch`), moves every
 object that exists once the node is built into the garbage
 collector's permanent generation (``gc.freeze``), requests the node's ``realtime_priority``
-(:mod:`pam_interfaces.runtime.scheduling`), turns the
+(:mod:`pam_interfaces.runtime.scheduling`), or else, for a node with per-period work, a short time
+slice (:mod:`pam_interfaces.runtime.latency`), turns the
 node's per-period entities apart from its housekeeping (:class:`~pam_interfaces.runtime.step_loop.StepLoop`
 over a ``SingleThreadedExecutor``), survives a callback that raises
 (logged rate-limited, that message dropped), and shuts down cleanly on
@@ -30,6 +31,7 @@ from typing import Any, Final, Protocol
 from pam_interfaces.params import PRIORITY_PARAMETER
 from pam_interfaces.runtime.discovery import use_discovery_profile
 from pam_interfaces.runtime.endpoint_watch import watch_endpoints
+from pam_interfaces.runtime.latency import request_slice
 from pam_interfaces.runtime.rate_limit import RateLimiter
 from pam_interfaces.runtime.scheduling import request_fifo
 from pam_interfaces.runtime.step_loop import StepLoop
@@ -88,15 +90,21 @@ def _startup_errors() -> tuple[type[BaseException], ...]:
     return (ValueError, InvalidParameterTypeException, InvalidParameterValueException, ParameterException)
 
 
-def _apply_priority(node: Any) -> None:
-    """Request the node's ``realtime_priority`` (if it declares one > 0) and log the outcome."""
-    if not node.has_parameter(PRIORITY_PARAMETER):
-        return
-    priority = node.get_parameter(PRIORITY_PARAMETER).value
+def _apply_priority(node: Any, per_period: bool) -> None:
+    """Request the node's ``realtime_priority`` (if it declares one > 0) and log the outcome.
+
+    Threads left at normal priority of a node with ``per_period`` work get a short time slice
+    (:func:`~pam_interfaces.runtime.latency.request_slice`), logged once.
+    """
+    log = node.get_logger()
+    priority = node.get_parameter(PRIORITY_PARAMETER).value if node.has_parameter(PRIORITY_PARAMETER) else 0
     if priority > 0:
         outcome = request_fifo(priority)
-        log = node.get_logger()
         (log.info if outcome.granted else log.warning)(outcome.message)
+        if outcome.granted:
+            return
+    if per_period:
+        log.info(request_slice().message)
 
 
 def _dropped_reporter(node: Any) -> Callable[[Exception], None]:
@@ -159,7 +167,7 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
         # what exists now (modules, the node, its buffers) is moved out of the collector's
         # reach: a full collection over it took 38 ms (a slow machine), 8 periods at 200 Hz
         gc.freeze()
-        _apply_priority(node)
+        _apply_priority(node, loop.lean)
         try:
             while rclpy.ok() and not node.finished and stop.signal is None:
                 try:

@@ -20,7 +20,7 @@ import os
 
 from pam_interfaces.params import MAX_PRIORITY
 
-__all__ = ["SchedulingOutcome", "fifo_threads", "request_fifo"]
+__all__ = ["SchedulingOutcome", "fifo_threads", "request_fifo", "thread_ids"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class SchedulingOutcome:
     message: str
 
 
-def _thread_ids(pid: int | str = "self") -> list[int]:
+def thread_ids(pid: int | str = "self") -> list[int]:
     """Thread ids of process ``pid`` (``/proc/<pid>/task``)."""
     return sorted(int(t) for t in os.listdir(f"/proc/{pid}/task"))
 
@@ -72,7 +72,7 @@ def request_fifo(priority: int) -> SchedulingOutcome:
                                            "running at normal priority")
     param = os.sched_param(priority)
     switched = 0
-    for tid in _thread_ids():
+    for tid in thread_ids():
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
         except ProcessLookupError:  # the thread ended meanwhile
@@ -89,7 +89,7 @@ def request_fifo(priority: int) -> SchedulingOutcome:
 def fifo_threads(pid: int) -> tuple[int, int]:
     """``(threads under SCHED_FIFO, all threads)`` of process ``pid`` (for checks and tests)."""
     fifo = total = 0
-    for tid in _thread_ids(pid):
+    for tid in thread_ids(pid):
         try:
             policy = os.sched_getscheduler(tid)
         except ProcessLookupError:

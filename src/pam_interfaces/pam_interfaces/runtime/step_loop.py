@@ -10,6 +10,10 @@ two paths:
   SIGINT's, with the deadline the node names (:meth:`StepNode.step_deadline`: the next pacing
   tick, the watchdog) as timeout. A ready subscription is taken by the loop itself
   (``take_message``; raw bytes when created with ``raw=True``) and its callback called at once.
+  The wait for a deadline ends :data:`SPIN_S` early and spins on the steady clock for the rest
+  (unless something became ready), with a 1 ns timer slack for the thread
+  (:func:`~pam_interfaces.runtime.latency.fine_timer_slack`): a timed wait alone ends 20–100 µs
+  late, by a varying amount that shows as tick jitter.
 * **housekeeping** (one thread): the node's executor, waiting on everything else (services,
   parameters, timers, the other subscriptions) and running what is ready as soon as it is ready.
 
@@ -36,11 +40,16 @@ import threading
 import time
 from typing import Any, Final, Protocol
 
-__all__ = ["GIL_SWITCH_S", "HOUSEKEEPING_POLL_S", "StepLoop", "StepNode", "step_group"]
+from pam_interfaces.runtime.latency import fine_timer_slack
+
+__all__ = ["GIL_SWITCH_S", "HOUSEKEEPING_POLL_S", "SPIN_S", "StepLoop", "StepNode", "step_group"]
 
 HOUSEKEEPING_POLL_S: Final[float] = 0.1
 """Longest wait of the housekeeping thread [s] before it checks whether the loop is closing
 (it wakes at once for anything ready)."""
+SPIN_S: Final[float] = 5e-5
+"""Time [s] before a deadline at which the per-period wait returns to spin on the steady clock
+(a wait with a 1 ns timer slack ends about 25 µs late, median, on a 2-core machine under load)."""
 GIL_SWITCH_S: Final[float] = 1e-4
 """Interpreter switch interval [s] of a node with a housekeeping thread (``sys.setswitchinterval``;
 Python's default, 5 ms, is five periods at 1 kHz)."""
@@ -114,6 +123,7 @@ class StepLoop:
         self._pointers = [h.pointer for h in self._handles]
         self._wait_set = _rclpy.WaitSet(len(self._handles), 2, 0, 0, 0, 0, context.handle)
         sys.setswitchinterval(GIL_SWITCH_S)
+        fine_timer_slack()  # this thread's deadline waits (the housekeeping thread inherits it)
         self._thread = threading.Thread(target=self._housekeep, name="housekeeping", daemon=True)
         self._thread.start()
 
@@ -183,22 +193,25 @@ class StepLoop:
             self._executor.spin_once(timeout_sec=timeout_s)
             return
         now = time.monotonic()
-        end = now + timeout_s
+        end, spin = now + timeout_s, False
         if self._deadline is not None:
             with self.lock:
                 deadline = self._deadline()
             if deadline is not None and deadline < end:
-                end = deadline
+                end, spin = deadline, True
         wait_set = self._wait_set
         wait_set.clear_entities()
         for handle in self._handles:
             wait_set.add_subscription(handle)
         wait_set.add_guard_condition(self._sigint.handle)
         wait_set.add_guard_condition(self._wake.handle)
-        wait_set.wait(max(0, math.ceil((end - now) * 1e9)))
+        wait_set.wait(max(0, math.ceil((end - (SPIN_S if spin else 0.0) - now) * 1e9)))
         if not self._context.ok():
             return
         ready = wait_set.get_ready_entities("subscription")
+        if spin and not ready and not wait_set.get_ready_entities("guard_condition"):
+            while time.monotonic() < end:
+                pass
         with self.lock:
             if ready:
                 for sub, pointer in zip(self._subs, self._pointers):
