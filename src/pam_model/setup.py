@@ -50,14 +50,17 @@ class OptionalBuildExt(build_ext):
 def kernel_extensions():
     """Return the compiled kernel modules, or none (with one line saying so) where Cython is missing."""
     try:
+        from Cython.Compiler import Options
+        Options.buffer_max_dims = 2  # before Cython's buffer code loads: memoryview slices of 64 bytes, not 208
         from Cython.Build import cythonize
     except ImportError:
         print(FALLBACK.format("Cython not installed"), file=sys.stderr)
         return []
     from setuptools import Extension
-    # -ffp-contract=off: no fused multiply-add, so that compiled and plain Python agree bit for bit
+    # -ffp-contract=off: no fused multiply-add, so that compiled and plain Python agree bit for bit;
+    # -lm: libm's current pow/log/exp (linked unversioned they bind to the SVID-wrapped compatibility symbols)
     exts = [Extension("pam_model.kernel." + os.path.basename(pxd)[:-4], [pxd[:-4] + ".py"],
-                      extra_compile_args=["-O2", "-ffp-contract=off"])
+                      extra_compile_args=["-O3", "-ffp-contract=off", "-fno-math-errno"], libraries=["m"])
             for pxd in sorted(glob("pam_model/kernel/*.pxd"))]
     return cythonize(exts, quiet=True)
 

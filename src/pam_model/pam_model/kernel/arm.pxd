@@ -1,12 +1,15 @@
 # The C interface of arm.py to the kernel's other modules (Cython pure-Python mode).
+cimport cython
+
+
+@cython.final
 cdef class Muscles:
     cdef readonly int n
     cdef int model
-    cdef double[::1] c, spool, diag, pairs, gw, th, om2, cor
+    cdef double[::1] c, spool, diag, pairs, gw, th, om2, cor, kept_terms, kept_dynamics
+    cdef bint terms_kept, dynamics_kept
 
-    cdef int terms(self, double[::1] q, double[::1] gains, double[::1] offsets)
-    cdef double elastic(self, int b, double lam, double ro_sq, double ri_sq, double phi, double gain)
-    cdef int dynamics(self, double[::1] q, double[::1] qd, int at, double[::1] mass, double[::1] bias)
+    cdef int terms(self, double[::1] q, double[::1] gains, double[::1] offsets) except -1
+    cdef double elastic(self, int b, double lam, double ro_sq, double ri_sq, double phi, double gain) noexcept
+    cdef int dynamics(self, double[::1] q, double[::1] qd, int at, double[::1] mass, double[::1] bias) noexcept
 
-
-cdef int solve(int n, double[::1] a, double[::1] b, double[::1] x, int at)

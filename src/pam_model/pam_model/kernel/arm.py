@@ -1,5 +1,5 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False, cdivision=True, cpow=True
-"""The arm and its muscles on floats: Γ, E_p per muscle, M(q), C q̇ + G and the solve of M q̈ = b.
+"""The arm and its muscles on floats: Γ, E_p per muscle, M(q) and C q̇ + G.
 
 Part of :mod:`pam_model.kernel` (declared in ``arm.pxd``); the numpy reference is
 :mod:`pam_model.geometry`, :mod:`pam_model.force_models` and :mod:`pam_model.arm`, term for term.
@@ -21,9 +21,15 @@ _WIDTH = cython.declare(cython.int, 14)
 """Constants per muscle in :attr:`Muscles.c` (see :meth:`Muscles.__init__`)."""
 
 
+@cython.final
 @cython.cclass
 class Muscles:
-    """One unbatched manipulator's arm (W, g·w, J) and muscles, as floats, with scratch buffers."""
+    """One unbatched manipulator's arm (W, g·w, J) and muscles, as floats, with scratch buffers.
+
+    Its controller and plant share it: :meth:`terms` and :meth:`dynamics` keep their last arguments and
+    results and copy those for the same arguments (the plant's first RK4 stage at the state the law
+    has just read), which computing them again would give bit for bit.
+    """
 
     def __init__(self, n: int, model: int, spool, muscles, w, j, gw) -> None:
         """Set the arm's constants.
@@ -45,8 +51,12 @@ class Muscles:
         self.pairs = vector([v for r in range(n) for k in range(r + 1, n) for v in (r, k, w[r * n + k], w[k * n + r])])
         self.gw = vector(gw)
         self.th, self.om2, self.cor = zeros(n), zeros(n), zeros(n)
+        self.kept_terms = zeros(5 * n)  # q, Γ, E_p of the last terms()
+        self.kept_dynamics = zeros(n * n + 3 * n)  # q, q̇, M, C q̇ + G of the last dynamics()
+        self.terms_kept = self.dynamics_kept = False
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
     def terms(self, q: cython.double[::1], gains: cython.double[::1], offsets: cython.double[::1]) -> cython.int:
         """Write (Γ [m²], E_p [N]) of every muscle at joint angles q [rad] into ``gains``, ``offsets``.
 
@@ -54,8 +64,14 @@ class Muscles:
         """
         m: cython.int
         b: cython.int
+        n: cython.int = self.n
         two_pi: cython.double = 2.0 * PI  # formed first in 2π l²/(2π n)², as in pam_model.geometry.deformed
-        for m in range(2 * self.n):
+        if self.terms_kept and same(q, 0, self.kept_terms, 0, n):
+            for m in range(2 * n):
+                gains[m], offsets[m] = self.kept_terms[n + m], self.kept_terms[3 * n + m]
+            return 0
+        self.terms_kept = False
+        for m in range(2 * n):
             b = m * _WIDTH
             length: cython.double = self.c[b + 3]
             lam = (self.c[b + 2] + q[cython.cast(cython.int, self.c[b])] * self.c[b + 1]) / length
@@ -67,9 +83,15 @@ class Muscles:
             gain = PI * ro_sq - two_pi * ell * ell / tpn_sq
             gains[m] = gain
             offsets[m] = self.elastic(b, lam, ro_sq, ro_sq - self.c[b + 10] / lam, ro_sq - self.c[b + 7] / lam, gain)
+        for m in range(n):
+            self.kept_terms[m] = q[m]
+        for m in range(2 * n):
+            self.kept_terms[n + m], self.kept_terms[3 * n + m] = gains[m], offsets[m]
+        self.terms_kept = True
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def elastic(self, b: cython.int, lam: cython.double, ro_sq: cython.double, ri_sq: cython.double,
                 phi: cython.double, gain: cython.double) -> cython.double:
         """E_p [N] of the muscle whose constants start at ``b`` (pam_model.force_models, term for term)."""
@@ -84,6 +106,7 @@ class Muscles:
         return gain * contact + axial
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def dynamics(self, q: cython.double[::1], qd: cython.double[::1], at: cython.int, mass: cython.double[::1],
                  bias: cython.double[::1]) -> cython.int:
         """Write M(q) [kg·m²] (n·n rows) and C(q, q̇) q̇ + G(q) [N·m] into ``mass``, ``bias``.
@@ -96,6 +119,13 @@ class Muscles:
         p: cython.int
         a: cython.double = 0.0
         v: cython.double = 0.0
+        kept = self.kept_dynamics  # q, q̇, M, bias
+        if self.dynamics_kept and same(q, 0, kept, 0, n) and same(qd, at, kept, n, n):
+            for r in range(n * n):
+                mass[r] = kept[2 * n + r]
+            for r in range(n):
+                bias[r] = kept[2 * n + n * n + r]
+            return 0
         for r in range(n):
             a += q[r]
             v += qd[at + r]
@@ -129,8 +159,12 @@ class Muscles:
         for r in range(n - 1, -1, -1):
             a += self.cor[r] + self.gw[r] * sin(self.th[r])
             bias[r] = a
+        for r in range(n):
+            kept[r], kept[n + r], kept[2 * n + n * n + r] = q[r], qd[at + r], bias[r]
+        for r in range(n * n):
+            kept[2 * n + r] = mass[r]
+        self.dynamics_kept = True
         return 0
-
 
     def evaluate(self, q, qd) -> tuple:
         """Return (Γ [m²], E_p [N] per muscle, M [kg·m²] as n·n rows, C q̇ + G [N·m]) at q [rad], q̇ [rad/s].
@@ -145,26 +179,12 @@ class Muscles:
 
 
 @cython.cfunc
-def solve(n: cython.int, a: cython.double[::1], b: cython.double[::1], x: cython.double[::1],
-          at: cython.int) -> cython.int:
-    """Solve A x = b for x[at:at + n], A symmetric positive definite (n·n rows, the arm's M).
-
-    Gaussian elimination without pivoting (stable for such matrices), A and b overwritten.
-    """
-    c: cython.int
-    r: cython.int
+@cython.inline
+@cython.exceptval(check=False)
+def same(a: cython.double[::1], i: cython.int, b: cython.double[::1], j: cython.int, count: cython.int) -> cython.bint:
+    """Whether a[i:i + count] equals b[j:j + count] value for value (NaN equals nothing)."""
     k: cython.int
-    f: cython.double
-    s: cython.double
-    for c in range(n - 1):
-        for r in range(c + 1, n):
-            f = a[r * n + c] / a[c * n + c]
-            for k in range(c + 1, n):
-                a[r * n + k] -= f * a[c * n + k]
-            b[r] -= f * b[c]
-    for r in range(n - 1, -1, -1):
-        s = b[r]
-        for k in range(r + 1, n):
-            s -= a[r * n + k] * x[at + k]
-        x[at + r] = s / a[r * n + r]
-    return 0
+    for k in range(count):
+        if not a[i + k] == b[j + k]:
+            return False
+    return True

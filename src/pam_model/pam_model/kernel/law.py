@@ -24,6 +24,7 @@ SATURATION_TOL_NM = 1e-9
 _TOL = cython.declare(cython.double, 1e-9)  # SATURATION_TOL_NM
 
 
+@cython.final
 @cython.cclass
 class Law:
     """AFFTSMC / ABFTSMC of one unbatched controller (:class:`pam_controller.sliding_mode.SlidingModeController`).
@@ -55,6 +56,7 @@ class Law:
         self.mass, self.bias, self.accel = zeros(n * n), zeros(n), zeros(n)
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
     def control(self, x: cython.double[::1], ref: cython.double[::1], gamma: cython.double[::1], dt: cython.double,
                 out: cython.double[::1]) -> cython.int:
         """Write the law at q = x[:n], q̇ = x[n:2n], ``ref`` (q, q̇, q̈: 3n) and γ into ``out``.
@@ -99,6 +101,7 @@ class Law:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def cap(self, i: cython.int, dt: cython.double) -> cython.double:
         """Return γ_max = max(φ_c (L_max/T_s − k), 0) [rad/s²] of joint i at period ``dt`` = T_s [s].
 
@@ -109,11 +112,13 @@ class Law:
         return greatest(self.g[11 * i + 6] * (self.loop_gain_max / dt - self.g[11 * i + 4]), 0.0)
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def rate(self, i: cython.int, s: cython.double, saturation: cython.double) -> cython.double:
         """γ̇ [rad/s³] of joint i (:func:`gamma_rate` with its gains and dead-zone)."""
         return gamma_rate(self.g[11 * i + 5], s, self.width[i], saturation, self.conditional)
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def advance(self, gamma: cython.double[::1], out: cython.double[::1], alloc: cython.double[::1],
                 dt: cython.double) -> cython.int:
         """Advance γ ← min(γ + γ̇·T_s, γ_max) per joint in place (forward Euler projected onto the cap).
@@ -146,6 +151,7 @@ class Law:
         return vector([self.cap(i, dt) for i in range(self.n)])
 
 
+@cython.final
 @cython.cclass
 class Split:
     """The pressure split of one arm (:mod:`pam_controller.allocation`).
@@ -157,6 +163,7 @@ class Split:
         self.constrained, self.lo, self.hi, self.limited, self.min_force = constrained, lo, hi, limited, min_force
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def apply(self, law: Law, dp: cython.double[::1], out: cython.double[::1]) -> cython.int:
         """Write pressures (2n), clipped flags (2n, 1.0 where changed) and saturation signs (n) into ``out``.
 
@@ -178,6 +185,7 @@ class Split:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def joint(self, law: Law, j: cython.int, dp: cython.double, out: cython.double[::1]) -> cython.int:
         """Write the constrained split of joint j (:mod:`pam_controller.allocation`, closed form).
 
@@ -221,6 +229,7 @@ class Split:
 
 @cython.cfunc
 @cython.inline
+@cython.exceptval(check=False)
 def power(base: cython.double, exponent: cython.double) -> cython.double:
     """Return base ** exponent for base ≥ 0, +inf at 0 ** (negative) (C pow; plain Python would raise)."""
     return INFINITY if base == 0.0 and exponent < 0.0 else base ** exponent
@@ -228,6 +237,7 @@ def power(base: cython.double, exponent: cython.double) -> cython.double:
 
 @cython.cfunc
 @cython.inline
+@cython.exceptval(check=False)
 def greatest(a: cython.double, b: cython.double) -> cython.double:
     """Python's max(a, b): b only where b > a."""
     return b if b > a else a
@@ -235,6 +245,7 @@ def greatest(a: cython.double, b: cython.double) -> cython.double:
 
 @cython.cfunc
 @cython.inline
+@cython.exceptval(check=False)
 def least(a: cython.double, b: cython.double) -> cython.double:
     """Python's min(a, b): b only where b < a."""
     return b if b < a else a
@@ -242,6 +253,7 @@ def least(a: cython.double, b: cython.double) -> cython.double:
 
 @cython.cfunc
 @cython.inline
+@cython.exceptval(check=False)
 def sign(v: cython.double) -> cython.double:
     """np.sign of one float (NaN stays NaN)."""
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else v)
@@ -249,6 +261,7 @@ def sign(v: cython.double) -> cython.double:
 
 @cython.cfunc
 @cython.inline
+@cython.exceptval(check=False)
 def gamma_rate(rho: cython.double, s: cython.double, width: cython.double, saturation: cython.double,
                conditional: cython.bint) -> cython.double:
     """Return γ̇ = ρ·max(|s| − w, 0) [rad/s³] with the dead-zone half-width w [rad/s].

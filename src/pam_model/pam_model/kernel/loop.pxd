@@ -1,8 +1,11 @@
 # The C interface of loop.py: the classes it drives, cimported, and its Period (Cython pure-Python mode).
+cimport cython
+
 from pam_model.kernel.law cimport Law, Split
 from pam_model.kernel.plant cimport Plant
 
 
+@cython.final
 cdef class Period:
     cdef Law law
     cdef Split split

@@ -30,6 +30,7 @@ COMPILED: bool = cython.compiled
 
 
 @cython.cfunc
+@cython.exceptval(check=False)
 def sinusoid(terms: cython.double[::1], t: cython.double, out: cython.double[::1]) -> cython.int:
     """Write the reference q = offset + a sin(ωt + φ), q̇ = a ω cos(…), q̈ = −a ω² sin(…) per joint.
 
@@ -58,11 +59,13 @@ def record_width(n: int, nx: int) -> int:
     """Return the number of values per sample of :func:`run`'s record.
 
     x (nx), reference q, q̇, q̈ (3n), ΔP, e, s, loop gain (4n), γ (n), pressures and clipped flags (2n each),
-    saturation signs (n), measured q, q̇ (2n).
+    saturation signs (n), measured q, q̇ (2n), the plant's model forces E_p − Γ P [N] at x under the command
+    (2n, before the slack floor: :meth:`Plant.model_forces`).
     """
-    return nx + 15 * n
+    return nx + 17 * n
 
 
+@cython.final
 @cython.cclass
 class Encoder:
     """Joint encoders of ``m`` channels (one arm's joints, or a batch's flattened).
@@ -89,6 +92,7 @@ class Encoder:
         self.previous = zeros(self.m)
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def read(self, q: cython.double[::1], dt: cython.double, out: cython.double[::1]) -> cython.int:
         """Write measured q into out[:m] and q̇ into out[m:2m] for the true q[:m] [rad].
 
@@ -123,13 +127,13 @@ def run(plant: Plant, law: Law, split: Split, x: cython.double[::1], gamma: cyth
     Both advanced in place: per sample i at t = i·T_s the reference (the sinusoid ``terms``, else row i
     of ``table``), the measured q, q̇ (the ``encoder``'s reading, else the true ones), the law and
     the split on them, one row of ``record`` (:func:`record_width`), the γ update and the plant's
-    hold. With a ``window`` (lo (n), hi (n) [rad]) it stops before the first sample whose state
+    hold (the last sample: its loads alone). With a ``window`` (lo (n), hi (n) [rad]) it stops before the first sample whose state
     is not finite or could leave the window within two samples, and returns its index; else
     returns ``samples``.
     """
     n: cython.int = law.n
     nx: cython.int = plant.nx
-    width: cython.int = nx + 15 * n  # record_width
+    width: cython.int = nx + 17 * n  # record_width
     i: cython.int
     j: cython.int
     row: cython.Py_ssize_t
@@ -166,11 +170,16 @@ def run(plant: Plant, law: Law, split: Split, x: cython.double[::1], gamma: cyth
         for j in range(2 * n):
             record[row + nx + 13 * n + j] = seen[j]
         if i + 1 < samples:
-            plant.step(x, t, alloc, dt, substeps)
+            plant.step(x, t, alloc, dt, substeps)  # its first stage leaves the model forces at this sample
+        else:
+            plant.model_loads(x, alloc)
+        for j in range(2 * n):
+            record[row + nx + 15 * n + j] = plant.model[j]
     return samples
 
 
 @cython.cfunc
+@cython.exceptval(-1, check=False)
 def period(law: Law, split: Split, x: cython.double[::1], ref: cython.double[::1], gamma: cython.double[::1],
            dt: cython.double, out: cython.double[::1], alloc: cython.double[::1]) -> cython.int:
     """Run one control period at state x.
@@ -184,6 +193,7 @@ def period(law: Law, split: Split, x: cython.double[::1], ref: cython.double[::1
     return 0
 
 
+@cython.final
 @cython.cclass
 class Period:
     """One control period of one arm (:func:`period`) on buffers its caller owns: no allocation per period.
@@ -208,6 +218,7 @@ class Period:
 
 
 @cython.cfunc
+@cython.exceptval(check=False)
 def leaves(n: cython.int, nx: cython.int, x: cython.double[::1], gamma: cython.double[::1],
            window: cython.double[::1], horizon: cython.double) -> cython.bint:
     """Whether x or γ is not finite or a joint could leave the window within ``horizon`` [s]."""

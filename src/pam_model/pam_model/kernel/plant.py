@@ -9,21 +9,24 @@ Part of :mod:`pam_model.kernel` (declared in ``plant.pxd``).
 import cython
 
 if cython.compiled:
-    from cython.cimports.libc.math import sin
+    from cython.cimports.libc.math import NAN, sin
 else:
+    from math import nan as NAN
     from math import sin
 
-    from .arm import Muscles, solve
+    from .arm import Muscles
 
 from .scalar import OutsideGeometry, check_sizes, vector, zeros
 
 
+@cython.final
 @cython.cclass
 class Plant:
     """The true arm of :class:`pam_sim.plant.Plant` for one run.
 
     Derivative, RK4 hold, joint stops, valve and slack limits, pressure lag, mass factor and disturbance.
-    x = [q (n), q̇ (n)[, P (2n)]].
+    x = [q (n), q̇ (n)[, P (2n)]]. :attr:`model` holds the model forces (:meth:`model_forces`) at the state
+    the last :meth:`step` started from, or of the last :meth:`model_loads`.
     """
 
     def __init__(self, arm: Muscles, lag: float, bounds, factor: float, stops, domain, harmonic=None,
@@ -44,11 +47,14 @@ class Plant:
         self.harmonic = vector(harmonic if harmonic is not None else [])
         self.disturbance = disturbance
         self.qs, self.bias, self.rhs, self.dist = zeros(n), zeros(n), zeros(n), zeros(n)
+        self.dist_t = NAN  # the t of dist (none yet)
         self.gains, self.offsets, self.press, self.force = zeros(2 * n), zeros(2 * n), zeros(2 * n), zeros(2 * n)
+        self.model = zeros(2 * n)
         self.mass = zeros(n * n)
         self.k1, self.k2, self.k3, self.k4, self.y = (zeros(self.nx) for _ in range(5))
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def pressures(self, x: cython.double[::1], command: cython.double[::1], out: cython.double[::1]) -> cython.int:
         """Write the 2n gauge pressures [Pa] acting at state x into ``out``.
 
@@ -61,6 +67,7 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def model_forces(self, pressures: cython.double[::1], out: cython.double[::1]) -> cython.int:
         """Write the model forces E_p − Γ P [N] of the 2n muscles (before the slack floor) into ``out``.
 
@@ -72,16 +79,29 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
+    def model_loads(self, x: cython.double[::1], command: cython.double[::1]) -> cython.int:
+        """The pressures [Pa] acting at state x under ``command`` into :attr:`press`, the model forces into :attr:`model`.
+
+        At the joint angles clipped to the stops, as the first stage of :meth:`step` (which leaves the same).
+        """
+        self.pressures(x, command, self.press)
+        self.at_stops(x)
+        self.arm.terms(self.qs, self.gains, self.offsets)
+        self.model_forces(self.press, self.model)
+        return 0
+
+    @cython.cfunc
+    @cython.exceptval(check=False)
     def forces(self, pressures: cython.double[::1], forces: cython.double[::1], tau: cython.double[::1]) -> cython.int:
         """Write muscle forces E_p − Γ P [N] into ``forces`` and joint torques (F_R − F_L) r_s [N·m] into ``tau``.
 
         Forces (:func:`pulled`, as :meth:`model_forces`) floored at the slack limit (−inf in ideal mode).
         """
         j: cython.int
-        gains, offsets = self.gains, self.offsets
         for j in range(self.n):
-            f_r = pulled(offsets[2 * j], gains[2 * j], pressures[2 * j])
-            f_l = pulled(offsets[2 * j + 1], gains[2 * j + 1], pressures[2 * j + 1])
+            f_r = pulled(self.offsets[2 * j], self.gains[2 * j], pressures[2 * j])
+            f_l = pulled(self.offsets[2 * j + 1], self.gains[2 * j + 1], pressures[2 * j + 1])
             f_r = self.f_lo if f_r < self.f_lo else f_r
             f_l = self.f_lo if f_l < self.f_lo else f_l
             forces[2 * j], forces[2 * j + 1] = f_r, f_l
@@ -89,6 +109,7 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def at_stops(self, x: cython.double[::1]) -> cython.int:
         """Joint angles of x clipped to the stops into :attr:`qs`."""
         j: cython.int
@@ -97,6 +118,7 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
     def derivative(self, t: cython.double, x: cython.double[::1], command: cython.double[::1],
                    pressures: cython.double[::1], out: cython.double[::1]) -> cython.int:
         """Write ẋ at t [s] for state x, held ``command`` and acting ``pressures`` [Pa] into ``out``.
@@ -120,19 +142,25 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
     def torques(self, t: cython.double) -> cython.int:
-        """τ_d(t) [N·m] into :attr:`dist` (zeros without a disturbance)."""
+        """τ_d(t) [N·m] into :attr:`dist` (zeros without a disturbance).
+
+        The harmonic one is kept for the last t (RK4's two midpoint stages share theirs).
+        """
         i: cython.int
         if self.disturbance is not None:
             values = self.disturbance(t)
             for i in range(self.n):
                 self.dist[i] = values[i]
-        else:
+        elif t != self.dist_t:
             for i in range(len(self.harmonic) // 3):
                 self.dist[i] = self.harmonic[3 * i] * sin(self.harmonic[3 * i + 1] * t + self.harmonic[3 * i + 2])
+            self.dist_t = t
         return 0
 
     @cython.cfunc
+    @cython.exceptval(check=False)
     def contact(self, x: cython.double[::1]) -> cython.int:
         """Apply the stops' inelastic contact on x, in place: q onto [lo, hi], a q̇ pointing out → 0."""
         j: cython.int
@@ -147,12 +175,13 @@ class Plant:
         return 0
 
     @cython.cfunc
+    @cython.exceptval(-1, check=False)
     def step(self, x: cython.double[::1], t: cython.double, command: cython.double[::1], period: cython.double,
              substeps: cython.int) -> cython.int:
         """Advance x by holding ``command`` [Pa] over [t, t + T_s), in place.
 
         ``substeps`` classical RK4 steps of T_s/substeps (:func:`pam_sim.plant.rk4`), each followed by
-        :meth:`contact`.
+        :meth:`contact`; the first stage's model forces (those at x under ``command``) are left in :attr:`model`.
         """
         i: cython.int
         s: cython.int
@@ -169,6 +198,8 @@ class Plant:
             if lagged:
                 self.pressures(x, command, self.press)
             self.derivative(ts, x, command, self.press, self.k1)
+            if s == 0:
+                self.model_forces(self.press, self.model)
             for i in range(nx):
                 self.y[i] = x[i] + half * self.k1[i]
             if lagged:
@@ -209,6 +240,7 @@ class Plant:
         Held(self, x, command, pressures, forces, tau).loads()
 
 
+@cython.final
 @cython.cclass
 class Held:
     """One run's plant on buffers its caller owns (the simulator's per-period path): no allocation per period.
@@ -268,3 +300,31 @@ def clip(v: cython.double, lo: cython.double, hi: cython.double) -> cython.doubl
     The split clips with it too; the C compiler inlines it here, where it runs most (every RK4 stage).
     """
     return lo if v < lo else (hi if v > hi else v)
+
+
+@cython.cfunc
+@cython.exceptval(check=False)
+def solve(n: cython.int, a: cython.double[::1], b: cython.double[::1], x: cython.double[::1],
+          at: cython.int) -> cython.int:
+    """Solve A x = b for x[at:at + n], A symmetric positive definite (n·n rows, the arm's M).
+
+    Gaussian elimination without pivoting (stable for such matrices), A and b overwritten; here, where the
+    C compiler inlines it into :meth:`Plant.derivative`.
+    """
+    c: cython.int
+    r: cython.int
+    k: cython.int
+    f: cython.double
+    s: cython.double
+    for c in range(n - 1):
+        for r in range(c + 1, n):
+            f = a[r * n + c] / a[c * n + c]
+            for k in range(c + 1, n):
+                a[r * n + k] -= f * a[c * n + k]
+            b[r] -= f * b[c]
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for k in range(r + 1, n):
+            s -= a[r * n + k] * x[at + k]
+        x[at + r] = s / a[r * n + r]
+    return 0

@@ -96,7 +96,8 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
     """Write the :data:`FIGURES` of the samples of a :func:`~pam_model.kernel.run` record (one row each) into ``out``.
 
     Sample i (row i) at t = i·dt [s]; the applied pressures [Pa] and forces [N] are the plant's at each row's state
-    under its command (:meth:`Plant.pressures`, at the stops, :meth:`Plant.model_forces`, the slack floor).
+    under its command (:meth:`Plant.pressures`; the row's model forces, which :func:`~pam_model.kernel.run` records,
+    floored at the slack limit as :meth:`Plant.forces` floors them).
     ISE [deg²·s], ∫|ΔP| dt [Pa·s], ∫ΔP² dt [Pa²·s] and the times below zero [s] are trapezoid and left
     Riemann sums as np.diff(t) weights them.
     """
@@ -111,7 +112,6 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
     press: cython.double[::1] = zeros(2 * n)
     model: cython.double[::1] = zeros(2 * n)
     force: cython.double[::1] = zeros(2 * n)
-    tau: cython.double[::1] = zeros(n)
     value: cython.double[::1] = zeros(3 * n)  # the integrands at this sample: (e [deg])², |ΔP|, ΔP²
     prev: cython.double[::1] = zeros(7 * n)  # those of the last sample (3n), its below-zero flags (2 × 2n)
     clipped: cython.double[::1] = zeros(samples)  # h·[any clipped] per interval, summed pairwise as numpy
@@ -125,11 +125,9 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
             x[j] = record[i, j]
         for m in range(2 * n):
             command[m] = record[i, nx + 8 * n + m]
+            model[m] = record[i, nx + 15 * n + m]
+            force[m] = plant.f_lo if model[m] < plant.f_lo else model[m]
         plant.pressures(x, command, press)
-        plant.at_stops(x)
-        plant.arm.terms(plant.qs, plant.gains, plant.offsets)
-        plant.model_forces(press, model)
-        plant.forces(press, force, tau)
         for j in range(n):
             e = record[i, nx + 4 * n + j] * _DEGREES
             dp = record[i, nx + 3 * n + j]
