@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from hypothesis import HealthCheck, given, settings
@@ -306,7 +305,7 @@ def test_decision_fields_of_a_plain_accept_and_a_reject() -> None:
 def test_a_decision_is_a_value() -> None:
     # a node keeps the last decision for its diagnostics: nobody can rewrite what was decided
     d = make_guard().offer(np.full(4, 1e5), 0.0)
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):  # immutable
         d.accepted = False  # type: ignore[misc]
 
 

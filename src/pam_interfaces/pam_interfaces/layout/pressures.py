@@ -91,7 +91,7 @@ def as_pressure_array(
     """
     try:
         arr = np.array(values, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:  # OverflowError: an int beyond the float range
         raise MessageError(f"{what} are not numeric: {exc}") from None
     if arr.ndim == 1 and arr.shape[0] % 2 == 0 and arr.shape[0] > 0:
         arr = arr.reshape(-1, 2)

@@ -45,7 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pam_interfaces.layout import MessageError, as_pressure_array
-from pam_interfaces.runtime.guard_state import Decision, FloatArray, GuardState, SafeState, _Counters
+from pam_interfaces.runtime.guard_state import BoolArray, Decision, FloatArray, GuardState, SafeState, _Counters
 from pam_interfaces.runtime.rate_limit import RateLimiter
 
 __all__ = ["CommandGuard"]
@@ -128,6 +128,7 @@ class CommandGuard:
         self._lo, self._hi = self._p_min.ravel().tolist(), self._p_max.ravel().tolist()  # per muscle, as floats
         self._unclamped = np.zeros((n_joints, 2), dtype=np.bool_)
         self._unclamped.flags.writeable = False  # shared by every decision that clamped nothing
+        self._clamp_reports: dict[tuple[int, ...], tuple[BoolArray, str]] = {}  # muscles clamped -> mask, reason
         if not (math.isfinite(watchdog_timeout_s) and watchdog_timeout_s > 0):
             raise ValueError(
                 f"watchdog_timeout_s must be finite and > 0, got {watchdog_timeout_s!r}"
@@ -220,6 +221,28 @@ class CommandGuard:
             limiter = self._limiters[kind] = RateLimiter(self._warn_interval)
         return limiter.check(now_s)
 
+    def _finite_floats(self, values: Any) -> list[float] | None:
+        """Return a tuple or list of 2n finite numbers as a list (a decoder's values), else None (checked in full)."""
+        if type(values) not in (tuple, list) or len(values) != 2 * self._n:
+            return None
+        try:
+            return list(values) if all(map(math.isfinite, values)) else None
+        except (TypeError, OverflowError):  # not all numbers: as_pressure_array gives the error
+            return None
+
+    def _clamp_report(self, which: tuple[int, ...]) -> tuple[BoolArray, str]:
+        """Return (the read-only (n, 2) mask, the reason) of a command clamped on the muscles ``which`` (kept)."""
+        report = self._clamp_reports.get(which)
+        if report is None:
+            mask = np.zeros(2 * self._n, dtype=np.bool_)
+            mask[list(which)] = True
+            mask = mask.reshape(self._n, 2)
+            mask.flags.writeable = False
+            where = ", ".join(f"joint {m // 2 + 1} {'right' if m % 2 == 0 else 'left'}" for m in which)
+            report = self._clamp_reports[which] = (mask, f"clamped {len(which)} muscle pressure(s) to "
+                                                         f"[P_min, P_max]: {where}")
+        return report
+
     def _held(self) -> FloatArray | None:
         return None if self._command is None else self._command.copy()
 
@@ -273,29 +296,26 @@ class CommandGuard:
                     warn,
                     suppressed,
                 )
-            try:
-                arr = as_pressure_array(values, self._n, "pressure command")
-            except MessageError as exc:
-                return self._reject_locked(str(exc), t)
+            flat = self._finite_floats(values)
+            if flat is None:
+                try:
+                    flat = as_pressure_array(values, self._n, "pressure command").ravel().tolist()
+                except MessageError as exc:
+                    return self._reject_locked(str(exc), t)
             self._t_command = t
             self._watchdog_latched_trip = False
             self._c.accepted += 1
-            flat = arr.ravel().tolist()
-            if all(map(operator.le, self._lo, flat)) and all(map(operator.le, flat, self._hi)):  # the usual case
-                self._command = arr  # a new array (as_pressure_array's)
-                return Decision(True, arr.copy(), self._unclamped)
-            clamped = (arr < self._p_min) | (arr > self._p_max)
-            # np.clip's values (p_min ≤ p_max, arr finite) at ~1 µs less per command
-            command = np.minimum(np.maximum(arr, self._p_min), self._p_max)
-            self._command = command
-            count = int(clamped.sum())
+            lo, hi = self._lo, self._hi
+            if all(map(operator.le, lo, flat)) and all(map(operator.le, flat, hi)):  # the usual case
+                command = self._command = np.array(flat).reshape(self._n, 2)
+                return Decision(True, command.copy(), self._unclamped)
+            # np.clip's values (p_min ≤ p_max, values finite) on floats
+            which = tuple(m for m, (v, low, high) in enumerate(zip(flat, lo, hi)) if v < low or v > high)
+            command = self._command = np.array([low if v < low else high if v > high else v
+                                                for v, low, high in zip(flat, lo, hi)]).reshape(self._n, 2)
+            clamped, reason = self._clamp_report(which)
             self._c.clamped_commands += 1
-            self._c.clamped_values += count
-            where = ", ".join(
-                f"joint {i + 1} {'right' if j == 0 else 'left'}"
-                for i, j in zip(*np.nonzero(clamped), strict=True)
-            )
-            reason = f"clamped {count} muscle pressure(s) to [P_min, P_max]: {where}"
+            self._c.clamped_values += len(which)
             warn, suppressed = self._warn("clamped", t)
             return Decision(True, command.copy(), clamped, reason, warn, suppressed)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -38,9 +39,8 @@ class SafeState(StrEnum):
     """0 Pa gauge on every muscle: the arm goes limp and hangs (q = 0 is stable)."""
 
 
-@dataclass(frozen=True)
-class Decision:
-    """The outcome of offering one command to the guard.
+class Decision(NamedTuple):
+    """The outcome of offering one command to the guard (immutable; a named tuple, built once per command).
 
     Attributes
     ----------
@@ -51,7 +51,8 @@ class Decision:
         accepted, else the previous accepted one (``None`` if there is none).
         What is actually applied also depends on the state: see ``output()``.
     clamped : numpy.ndarray of bool, shape (n, 2)
-        Which muscles were clamped (where none was, or rejected: a shared read-only array of False).
+        Which muscles were clamped: a read-only array the guard shares between the decisions with the same
+        muscles clamped (all False where none was, or rejected).
     reason : str
         Empty if accepted unclamped; else why it was clamped or rejected.
     warn : bool

@@ -127,9 +127,9 @@ def run(plant: Plant, law: Law, split: Split, x: cython.double[::1], gamma: cyth
     Both advanced in place: per sample i at t = i·T_s the reference (the sinusoid ``terms``, else row i
     of ``table``), the measured q, q̇ (the ``encoder``'s reading, else the true ones), the law and
     the split on them, one row of ``record`` (:func:`record_width`), the γ update and the plant's
-    hold (the last sample: its loads alone). With a ``window`` (lo (n), hi (n) [rad]) it stops before the first sample whose state
-    is not finite or could leave the window within two samples, and returns its index; else
-    returns ``samples``.
+    hold (the last sample: its loads alone). With a ``window`` (lo (n), hi (n) [rad]) it stops before
+    the first sample whose state is not finite or could leave the window within two samples, and
+    returns its index; else returns ``samples``.
     """
     n: cython.int = law.n
     nx: cython.int = plant.nx
