@@ -10,7 +10,7 @@ P_MIN, P_MAX, P0 = 0.0, 6e5, 3e5
 
 
 def decide(values: object) -> tuple:
-    """(accepted, command, clamped, reason, rejected count, output) of offering ``values`` to a fresh guard."""
+    """Return (accepted, command, clamped, reason, rejected count, output) of ``values`` offered to a fresh guard."""
     guard = CommandGuard(2, P_MIN, P_MAX, P0, 1.0)
     guard.offer(np.full(4, 2e5), 0.0)  # a command in force, which a rejected one leaves
     d = guard.offer(values, 0.5)

@@ -81,7 +81,7 @@ class Plant:
     @cython.cfunc
     @cython.exceptval(-1, check=False)
     def model_loads(self, x: cython.double[::1], command: cython.double[::1]) -> cython.int:
-        """The pressures [Pa] at state x under ``command`` into :attr:`press`, the model forces into :attr:`model`.
+        """Write the pressures [Pa] at x under ``command`` into :attr:`press`, the model forces into :attr:`model`.
 
         At the joint angles clipped to the stops, as the first stage of :meth:`step` (which leaves the same).
         """
