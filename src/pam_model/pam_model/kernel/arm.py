@@ -119,12 +119,11 @@ class Muscles:
         p: cython.int
         a: cython.double = 0.0
         v: cython.double = 0.0
-        kept = self.kept_dynamics  # q, q̇, M, bias
-        if self.dynamics_kept and same(q, 0, kept, 0, n) and same(qd, at, kept, n, n):
+        if self.dynamics_kept and same(q, 0, self.kept_dynamics, 0, n) and same(qd, at, self.kept_dynamics, n, n):
             for r in range(n * n):
-                mass[r] = kept[2 * n + r]
+                mass[r] = self.kept_dynamics[2 * n + r]
             for r in range(n):
-                bias[r] = kept[2 * n + n * n + r]
+                bias[r] = self.kept_dynamics[2 * n + n * n + r]
             return 0
         for r in range(n):
             a += q[r]
@@ -159,10 +158,11 @@ class Muscles:
         for r in range(n - 1, -1, -1):
             a += self.cor[r] + self.gw[r] * sin(self.th[r])
             bias[r] = a
-        for r in range(n):
-            kept[r], kept[n + r], kept[2 * n + n * n + r] = q[r], qd[at + r], bias[r]
+        for r in range(n):  # q, q̇, M, bias
+            self.kept_dynamics[r], self.kept_dynamics[n + r] = q[r], qd[at + r]
+            self.kept_dynamics[2 * n + n * n + r] = bias[r]
         for r in range(n * n):
-            kept[2 * n + r] = mass[r]
+            self.kept_dynamics[2 * n + r] = mass[r]
         self.dynamics_kept = True
         return 0
 
