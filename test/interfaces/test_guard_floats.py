@@ -21,6 +21,7 @@ def assert_same(a: tuple, b: tuple) -> None:
     assert a[0] == b[0] and a[3] == b[3] and a[4] == b[4]
     for x, y in zip(a[1:3] + a[5:], b[1:3] + b[5:]):
         np.testing.assert_array_equal(x, y)
+        assert x is None or x.dtype == y.dtype
 
 
 @pytest.mark.parametrize("values", [
@@ -34,6 +35,8 @@ def assert_same(a: tuple, b: tuple) -> None:
     (1e5, "2e5", 3e5, 4e5),  # not all numbers
     (1e5, None, 3e5, 4e5),
     (1, 2e5, True, 10**400),  # ints and bools as numpy reads them; an int beyond float range
+    (100000, 200000, 300000, 400000),  # all ints: float pressures all the same
+    (-1, 200000, 300000, 700000),
 ])
 @pytest.mark.parametrize("kind", [tuple, list])
 def test_plain_numbers_decide_as_the_array_does(values: tuple, kind: type) -> None:

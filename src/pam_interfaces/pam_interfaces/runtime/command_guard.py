@@ -232,16 +232,12 @@ class CommandGuard:
 
     def _clamp_report(self, which: tuple[int, ...]) -> tuple[BoolArray, str]:
         """Return (the read-only (n, 2) mask, the reason) of a command clamped on the muscles ``which`` (kept)."""
-        report = self._clamp_reports.get(which)
-        if report is None:
-            mask = np.zeros(2 * self._n, dtype=np.bool_)
-            mask[list(which)] = True
-            mask = mask.reshape(self._n, 2)
+        if which not in self._clamp_reports:
+            mask = np.isin(np.arange(2 * self._n), which).reshape(self._n, 2)
             mask.flags.writeable = False
             where = ", ".join(f"joint {m // 2 + 1} {'right' if m % 2 == 0 else 'left'}" for m in which)
-            report = self._clamp_reports[which] = (mask, f"clamped {len(which)} muscle pressure(s) to "
-                                                         f"[P_min, P_max]: {where}")
-        return report
+            self._clamp_reports[which] = (mask, f"clamped {len(which)} muscle pressure(s) to [P_min, P_max]: {where}")
+        return self._clamp_reports[which]
 
     def _held(self) -> FloatArray | None:
         return None if self._command is None else self._command.copy()
@@ -307,12 +303,12 @@ class CommandGuard:
             self._c.accepted += 1
             lo, hi = self._lo, self._hi
             if all(map(operator.le, lo, flat)) and all(map(operator.le, flat, hi)):  # the usual case
-                command = self._command = np.array(flat).reshape(self._n, 2)
+                command = self._command = np.array(flat, dtype=np.float64).reshape(self._n, 2)
                 return Decision(True, command.copy(), self._unclamped)
             # np.clip's values (p_min ≤ p_max, values finite) on floats
             which = tuple(m for m, (v, low, high) in enumerate(zip(flat, lo, hi)) if v < low or v > high)
-            command = self._command = np.array([low if v < low else high if v > high else v
-                                                for v, low, high in zip(flat, lo, hi)]).reshape(self._n, 2)
+            command = self._command = np.array([low if v < low else high if v > high else v for v, low, high
+                                                in zip(flat, lo, hi)], dtype=np.float64).reshape(self._n, 2)
             clamped, reason = self._clamp_report(which)
             self._c.clamped_commands += 1
             self._c.clamped_values += len(which)
