@@ -29,7 +29,7 @@ settings.register_profile("mutation", deadline=None, max_examples=20, database=N
 settings.load_profile("pam_arm")
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-use_discovery_profile()  # the nodes' participant profile for the test processes' own contexts too
+use_discovery_profile(claim_id=False)  # the nodes' profile for the test processes' own contexts (several at once)
 
 # A suite started in the background of a non-interactive shell (a CI step, `cmd &`) inherits
 # SIGINT ignored, and so would every process it starts (an ignored signal survives exec): the

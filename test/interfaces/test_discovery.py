@@ -62,6 +62,7 @@ def dead_pid():
 def registry(tmp_path, monkeypatch):
     monkeypatch.setattr(discovery, "registry_dir", lambda: tmp_path)
     monkeypatch.setattr(discovery, "_claimed", {})
+    monkeypatch.setattr(discovery, "_unclaimed", set())
     monkeypatch.setattr(discovery, "_port_free", lambda domain, k: True)
     return tmp_path
 
@@ -127,3 +128,14 @@ def test_a_profile_file_the_user_names_wins(variable):
     env = {variable: "/etc/my_fastdds.xml"}
     use_discovery_profile(env)  # no claim either (nothing is written)
     assert env == {variable: "/etc/my_fastdds.xml"}
+
+
+def test_a_process_that_asked_for_no_id_never_claims_one(registry):
+    """A test process opens several contexts at once; an in-process tool there must not give it an id."""
+    env = {}
+    use_discovery_profile(env, claim_id=False)
+    assert env == {name: str(PROFILE) for name in PROFILE_VARIABLES}
+    use_discovery_profile(env)
+    assert env == {name: str(PROFILE) for name in PROFILE_VARIABLES}
+    assert not list(registry.glob("participants-*.json"))
+

@@ -176,24 +176,37 @@ def _ours(named: str) -> bool:
 
 _claimed: dict[tuple[int, int], Path] = {}
 """This process's profile per (pid, domain): a second call (or a forked child's) claims no second id."""
+_unclaimed: set[int] = set()
+"""Processes that asked for no id once (``claim_id=False``): no later call claims one for them."""
 
 
-def use_discovery_profile(environ: MutableMapping[str, str] = os.environ) -> None:
-    """Name a participant profile in ``environ`` unless the user names one (module docstring)."""
+def _claimed_profile(environ: MutableMapping[str, str]) -> Path:
+    """Return this process's profile with an id of its own, or :data:`PROFILE` where none can be claimed."""
+    try:
+        domain, pid = int(environ.get("ROS_DOMAIN_ID") or 0), os.getpid()
+        if (pid, domain) not in _claimed:
+            participant_id = claim_participant_id(domain, pid)
+            if participant_id is None:
+                return PROFILE
+            _claimed[pid, domain] = participant_profile(participant_id)
+            atexit.register(release_participant_id, domain, participant_id, pid)
+        return _claimed[pid, domain]
+    except (OSError, ValueError):  # no writable temp dir, a bad ROS_DOMAIN_ID (rclpy says so): Fast DDS chooses
+        return PROFILE
+
+
+def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, claim_id: bool = True) -> None:
+    """Name a participant profile in ``environ`` unless the user names one (module docstring).
+
+    ``claim_id=False`` names :data:`PROFILE` itself, for a process that opens several ROS contexts
+    at once (a test process): Fast DDS refuses a second participant of one process with the same id.
+    It holds for the rest of the process (an in-process recorder, say, claims nothing then).
+    """
+    if not claim_id:
+        _unclaimed.add(os.getpid())
     named = [environ[name] for name in PROFILE_VARIABLES if environ.get(name)]
     if named and not all(_ours(value) for value in named):
         return
-    profile = PROFILE
-    try:
-        domain, pid = int(environ.get("ROS_DOMAIN_ID") or 0), os.getpid()
-        if (pid, domain) in _claimed:
-            profile = _claimed[pid, domain]
-        else:
-            participant_id = claim_participant_id(domain, pid)
-            if participant_id is not None:
-                profile = _claimed[pid, domain] = participant_profile(participant_id)
-                atexit.register(release_participant_id, domain, participant_id, pid)
-    except (OSError, ValueError):  # no writable temp dir, a bad ROS_DOMAIN_ID (rclpy says so): Fast DDS chooses
-        profile = PROFILE
+    profile = PROFILE if os.getpid() in _unclaimed else _claimed_profile(environ)
     for name in PROFILE_VARIABLES:
         environ[name] = str(profile)
