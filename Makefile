@@ -37,8 +37,15 @@ $(STAMP): $(PKG_FILES)
 	$(BIN)/pam-arm --version
 	touch $@
 
+# The test processes keep compiled bytecode (under $(PYCACHE), out of the source tree) even where the
+# environment sets PYTHONDONTWRITEBYTECODE: pytest stores its assertion-rewritten test modules only as
+# bytecode, so without it every run and every xdist worker rewrites and compiles all of test/ again (about
+# 4 s a process on a 2-core machine), and every CLI a test starts compiles the sources anew.
+PYCACHE := $(CURDIR)/$(VENV)/pycache
+TEST_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(PYCACHE)
+
 test: $(STAMP)
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python -m pytest -q --require-ros test $(wildcard src/*/test)
+	$(TEST_ENV) $(BIN)/python -m pytest -q --require-ros test $(wildcard src/*/test)
 
 # Every test that starts no ROS process (-m "not graph"), on two pytest-xdist workers: the machine's
 # two cores. Two workers pay only where both cores are free; on a machine other work keeps busy
@@ -46,7 +53,7 @@ test: $(STAMP)
 # one worker (test/conftest.py, --dist loadgroup). `make test` runs these too, in one process.
 TEST_WORKERS ?= 2
 test-fast: $(STAMP)
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(BIN)/python -m pytest -q --require-ros -m "not graph" -n $(TEST_WORKERS) \
+	$(TEST_ENV) $(BIN)/python -m pytest -q --require-ros -m "not graph" -n $(TEST_WORKERS) \
 		--dist loadgroup test
 
 # ruff with ROS 2's ament_flake8 / ament_pep257 rules (ruff.toml); also run by `make test`

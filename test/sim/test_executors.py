@@ -147,13 +147,15 @@ def test_worker_killed_mid_study_loses_and_duplicates_nothing(study, dask_execut
 
 
 @pytest.mark.slow
-def test_robustness_on_a_local_cluster_matches_local_processes(tmp_path, capsys):
+def test_robustness_on_a_dask_cluster_matches_local_processes(tmp_path, capsys, dask_executor):
+    # the module's LocalCluster (what `--dask local:2` starts, dask_executor), reached by its address
     common = ["robustness", "--runs", "6", "--duration", "0.2", "--seed", "2", "--no-plots"]
     assert main([*common, "--workers", "1", "--out", str(tmp_path / "local")]) == 0
     capsys.readouterr()
-    assert main([*common, "--dask", "local:2", "--out", str(tmp_path / "dask")]) == 0
+    address = dask_executor.client.scheduler.address
+    assert main([*common, "--dask", address, "--out", str(tmp_path / "dask")]) == 0
     out = capsys.readouterr().out
-    assert "afftsmc: 6/6 runs," in out and "runs/s" in out
+    assert f"dask: {address}" in out and "afftsmc: 6/6 runs," in out and "runs/s" in out
     local, dask = (json.loads((tmp_path / d / "summary.json").read_text())["controllers"] for d in ("local", "dask"))
     assert local == dask
 
@@ -205,9 +207,11 @@ def test_default_path_does_not_import_dask(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_cancels_the_study_and_stops_the_cluster(tmp_path):
+    # a study of several seconds' work for its one worker (chunks of 50 runs, well under a second each), so that it
+    # is still running when the SIGINT comes; it is cancelled, so its length costs nothing
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pam_sim.cli", "robustness", "--runs", "40", "--duration", "3", "--no-plots",
-         "--out", str(tmp_path), "--dask", "local:2"],
+        [sys.executable, "-m", "pam_sim.cli", "robustness", "--runs", "400", "--duration", "3", "--no-plots",
+         "--out", str(tmp_path), "--dask", "local:1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         for line in proc.stdout:  # the cluster is up once it reports its scheduler

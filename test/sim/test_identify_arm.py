@@ -28,8 +28,11 @@ def rig_config(nominal_cfg, extra=None):
     return merged(merged(nominal_cfg, {"plant": {"mass_factor": TRUE_MASS}, "joints": joints}), extra or {})
 
 
-def write_run_bag(path, result, names=("joint1", "joint2"), topics=("/joint_states", "/muscle_pressures")):
-    """One joint_states and one muscle_pressures message per step of an offline run, as the lockstep graph."""
+def write_run_bag(path, result, names=("joint1", "joint2"), topics=("/joint_states", "/muscle_pressures"), every=1):
+    """One joint_states and one muscle_pressures message per step of an offline run, as the lockstep graph.
+
+    ``every``: record every that many steps only (a recorder at a lower rate than the control loop).
+    """
     dim = T["std_msgs/msg/MultiArrayDimension"]
     n = len(names)
     layout = T["std_msgs/msg/MultiArrayLayout"](dim=[dim(label="joint", size=n, stride=2 * n),
@@ -37,7 +40,8 @@ def write_run_bag(path, result, names=("joint1", "joint2"), topics=("/joint_stat
     with Writer(path, version=9) as w:
         types = {"/joint_states": "sensor_msgs/msg/JointState", "/muscle_pressures": "std_msgs/msg/Float64MultiArray"}
         conns = {name: w.add_connection(name, types[name], typestore=TS) for name in topics}
-        for k, t in enumerate(result.t):
+        for k in range(0, len(result.t), every):
+            t = result.t[k]
             sec, nsec = divmod(round(t * 1e9), 10**9)
             header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nsec)),
                                               frame_id="")
@@ -96,12 +100,13 @@ def test_identify_arm_recovers_masses_and_pre_contractions_within_5_percent(exci
 
 def test_a_constant_trajectory_is_refused_naming_the_parameters(config_dir, tmp_path, capsys):
     # 2.5 s: about the shortest hold whose filter edges (EDGE_PERIODS at CUTOFF_HZ) leave samples to fit; the
-    # search on it runs to its evaluation budget, so its cost grows with the samples
+    # search on it runs to its evaluation budget, so its cost grows with the samples: recorded at 100 Hz
+    # (131 samples; every 1 kHz step gives 1,301 and the same refusal, 2.5x the time)
     nominal = config_dir / "rig.yaml"
     cfg = rig_config(load_valid_config(nominal), {"trajectory": {"type": "hold", "position_rad": [0.2, 0.2]},
                                                    "simulation": {"duration_s": 2.5}, **NO_DISTURBANCE})
     result = scenario_from_config(cfg).run()
-    write_run_bag(tmp_path / "hold", result)
+    write_run_bag(tmp_path / "hold", result, every=10)
     code = main(["identify", "arm", str(tmp_path / "hold"), "--config", str(nominal), "-o", str(tmp_path / "a.yaml")])
     err = capsys.readouterr().err
     assert code == 1 and "not identifiable" in err and "mass_kg" in err and len(err.strip().splitlines()) == 1

@@ -141,25 +141,10 @@ class QosSpec:
         """
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        history = (
-            HistoryPolicy.KEEP_LAST if self.history is History.KEEP_LAST else HistoryPolicy.KEEP_ALL
-        )
-        reliability = (
-            ReliabilityPolicy.RELIABLE
-            if self.reliability is Reliability.RELIABLE
-            else ReliabilityPolicy.BEST_EFFORT
-        )
-        durability = (
-            DurabilityPolicy.VOLATILE
-            if self.durability is Durability.VOLATILE
-            else DurabilityPolicy.TRANSIENT_LOCAL
-        )
-        return QoSProfile(
-            history=history,
-            depth=self.depth,
-            reliability=reliability,
-            durability=durability,
-        )
+        # each policy member is named as its rclpy counterpart (KEEP_LAST, BEST_EFFORT, TRANSIENT_LOCAL, ...)
+        return QoSProfile(history=HistoryPolicy[self.history.name], depth=self.depth,
+                          reliability=ReliabilityPolicy[self.reliability.name],
+                          durability=DurabilityPolicy[self.durability.name])
 
 
 CONTROL_QOS: Final[QosSpec] = QosSpec(

@@ -60,23 +60,29 @@ class Multisine:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "fade", float(self.fade))
 
-    def _window(self, t: float) -> tuple[float, float, float]:
-        """(w, ẇ, ẅ) of the fade-in at t [s]."""
-        if self.fade <= 0.0 or t >= self.fade:
-            return 1.0, 0.0, 0.0
-        x = max(t, 0.0) / self.fade
+    def _window(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(w, ẇ, ẅ) of the fade-in at the times t [s], each of t's shape."""
+        if self.fade <= 0.0:
+            return np.ones_like(t), np.zeros_like(t), np.zeros_like(t)
+        x = np.clip(t / self.fade, 0.0, 1.0)  # from 1 on: w = 1, ẇ = ẅ = 0
         return (10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / self.fade,
                 (60 * x - 180 * x**2 + 120 * x**3) / self.fade**2)
 
+    def path(self, t: Any) -> Reference:
+        """Return the samples at the times t (K,) [s] at once: q_d, q̇_d, q̈_d each (K, n) (t a number: (n,))."""
+        t = np.asarray(t, dtype=float)
+        w = 2.0 * np.pi * self.frequency
+        arg = w * t[..., None, None] + self.phase  # (..., n, K components)
+        sin = np.sin(arg)
+        s = np.sum(self.amplitude * sin, axis=-1)
+        sd = np.sum(self.amplitude * w * np.cos(arg), axis=-1)
+        sdd = -np.sum(self.amplitude * w**2 * sin, axis=-1)
+        win, wd, wdd = (v[..., None] for v in self._window(t))
+        return Reference(self.offset + win * s, wd * s + win * sd, wdd * s + 2.0 * wd * sd + win * sdd)
+
     def __call__(self, t: float) -> Reference:
         """Return the sample at t [s]."""
-        w = 2.0 * np.pi * self.frequency
-        arg = w * t + self.phase
-        s = np.sum(self.amplitude * np.sin(arg), axis=1)
-        sd = np.sum(self.amplitude * w * np.cos(arg), axis=1)
-        sdd = -np.sum(self.amplitude * w**2 * np.sin(arg), axis=1)
-        win, wd, wdd = self._window(t)
-        return Reference(self.offset + win * s, wd * s + win * sd, wdd * s + 2.0 * wd * sd + win * sdd)
+        return self.path(t)
 
 
 def _rows(value: Any, n: int, k: int, where: str) -> np.ndarray:

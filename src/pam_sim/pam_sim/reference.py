@@ -23,6 +23,19 @@ class ReferenceTrajectory(Protocol):
     def __call__(self, t: float) -> Reference: ...
 
 
+def reference_path(reference: ReferenceTrajectory, t: np.ndarray) -> Reference:
+    """q_d, q̇_d, q̈_d at the times t (K,) [s], each (K, n).
+
+    At once where the generator has a ``path`` method (:class:`~pam_sim.multisine.Multisine`), else
+    sample by sample.
+    """
+    path = getattr(reference, "path", None)
+    if path is not None:
+        return path(t)
+    samples = [reference(ti) for ti in t]
+    return Reference(*(np.array([s[j] for s in samples], dtype=float).reshape(len(t), -1) for j in range(3)))
+
+
 def _vector(name: str, value: ArrayLike, n: int) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
     if not np.all(np.isfinite(arr)):

@@ -42,7 +42,8 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 
 from pam_interfaces import topics
-from pam_model.config import JOINT_FIELDS, LINK_FIELDS, manipulator_from_config
+from pam_model.config import JOINT_FIELDS, LINK_FIELDS, arm_from_mapping, manipulator_from_config
+from pam_model.manipulator import PamManipulator
 from pam_sim.identify.estimate import Estimate, NotIdentifiable, least_squares_fit
 from pam_sim.identify.muscle_fit import field_bounds
 
@@ -215,9 +216,8 @@ def with_values(cfg: Mapping[str, Any], params: Sequence[Parameter], values: Seq
     return out
 
 
-def torque_sides(cfg: Mapping[str, Any], data: ArmData, least_force: float) -> tuple[np.ndarray, np.ndarray]:
-    """(smoothed muscle torque, M q̈ + C q̇ + G) (k, n) [N·m] of the model ``cfg`` at the used samples."""
-    man = manipulator_from_config(cfg)
+def torque_sides(man: PamManipulator, data: ArmData, least_force: float) -> tuple[np.ndarray, np.ndarray]:
+    """(smoothed muscle torque, M q̈ + C q̇ + G) (k, n) [N·m] of the model ``man`` at the used samples."""
     forces = np.maximum(man.muscle_forces(data.q, data.pressures), least_force)
     tau = data.smooth(man.torque_from_forces(forces))[data.use]
     q, qd, qdd = data.q[data.use], data.qd[data.use], data.qdd[data.use]
@@ -255,13 +255,24 @@ def fit_arm(cfg: Mapping[str, Any], data: ArmData, groups: Sequence[str] = DEFAU
         Also when starts end at different minima of nearly the same cost (:data:`MINIMA_COST`).
     """
     params, start = parameters(cfg, groups)
-    weight = np.sqrt(np.mean(torque_sides(cfg, data, least_force)[0] ** 2, axis=0))
+    base = manipulator_from_config(cfg)
+    freed = {"arm": cfg["arm"], "joints": cfg["joints"]}
+
+    def model(theta: np.ndarray) -> PamManipulator:
+        """``cfg``'s manipulator with the parameters θ: its muscles (the costly part to build) are reused."""
+        pre = base.pre_contractions.copy()
+        for p, value in zip(params, theta):
+            if p.group == "pre_contraction":
+                pre[p.index] = value
+        return PamManipulator(arm_from_mapping(with_values(freed, params, theta)["arm"]), base.joints, pre)
+
+    weight = np.sqrt(np.mean(torque_sides(base, data, least_force)[0] ** 2, axis=0))
     weight = np.where(weight > 0.0, weight, 1.0)
     fallback = np.full(int(data.use.sum()) * data.q.shape[1], 1e3)
 
     def residuals(theta: np.ndarray) -> np.ndarray:
         try:
-            tau, rigid = torque_sides(with_values(cfg, params, theta), data, least_force)
+            tau, rigid = torque_sides(model(theta), data, least_force)
         except ValueError:  # a pre-contraction that takes a muscle out of its range: far from a fit
             return fallback
         return ((tau - rigid) / weight).ravel()
@@ -288,5 +299,5 @@ def fit_arm(cfg: Mapping[str, Any], data: ArmData, groups: Sequence[str] = DEFAU
                               "an unmodelled torque (a disturbance, friction) or too little excitation; "
                               "not identifiable")
     fitted = with_values(cfg, params, best.value)
-    tau, rigid = torque_sides(fitted, data, least_force)
+    tau, rigid = torque_sides(model(best.value), data, least_force)
     return ArmFit(replace(best, start=start), fitted, data, tau, rigid)

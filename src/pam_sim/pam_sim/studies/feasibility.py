@@ -28,6 +28,7 @@ import numpy as np
 from pam_interfaces.runtime.config_file import default_config_path
 from pam_model.envelope import TorqueEnvelope, torque_envelope
 from pam_model.schema import ConfigError
+from pam_sim.reference import reference_path
 from pam_sim.scenario import Scenario, load_scenario
 
 
@@ -60,10 +61,7 @@ def feasibility(scenario: Scenario) -> Feasibility:
     """
     settings = scenario.settings
     t = np.arange(settings.samples + 1) * settings.period
-    samples = [scenario.reference(ti) for ti in t]
-    q = np.array([s.q for s in samples], dtype=float).reshape(len(t), -1)
-    qd = np.array([s.qd for s in samples], dtype=float).reshape(q.shape)
-    qdd = np.array([s.qdd for s in samples], dtype=float).reshape(q.shape)
+    q, qd, qdd = reference_path(scenario.reference, t)
     man = scenario.control.manipulator
     arm = man.arm.scaled(scenario.mass_factor)
     mass, bias = arm.mass_matrix(q), arm.coriolis(q, qd) + arm.gravity_torque(q)
