@@ -156,6 +156,18 @@ def test_unreadable_and_non_mapping_files(tmp_path):
         load_config(scalar)
 
 
+def test_a_file_that_does_not_parse_is_named_with_its_line_and_character(tmp_path):
+    # libyaml reads the files; its messages name neither the text nor a tab, the pure-Python parser's do
+    for text, shown in (("arm:\n  gravity_mps2: 9.81: 1\n", "line 2, column 21: gravity_mps2: 9.81: 1 ^"),
+                        ("arm:\n\tlinks: []\n", "found character '\\t' that cannot start any token")):
+        path = tmp_path / "broken.yaml"
+        path.write_text(text)
+        with pytest.raises(ConfigError) as info:
+            load_config(path)
+        message = str(info.value)
+        assert message.startswith(f"cannot read config {path}: ") and shown in message and "\n" not in message
+
+
 def test_config_round_trips_through_yaml(paper_cfg, tmp_path):
     path = tmp_path / "copy.yaml"
     path.write_text(yaml.safe_dump(model_sections(paper_cfg)))
