@@ -111,11 +111,10 @@ def report(kind, rejoins):
 def test_a_sigkilled_lockstep_simulator_started_again_rejoins_every_time(graph, probe, timed_logs):  # noqa: F811 - imported pytest fixture
     """From the new simulator's ready line to its line that the first command came.
 
-    Checked by naming a copy of the profile without a participant id as the user's profile file
-    (the id claim reverted, the 5 s lease kept): the controller's test failed (the longest 3.1 s,
-    19 of 20), this one and the trajectory node's passed (1.7 and 1.1 s at the longest). With
-    Fast DDS's 20 s lease as well (the profile before): 19 of 20 within 2 s, the longest 2.0-2.4 s,
-    in two rows of three; the test failed.
+    Checked by naming the profile before (Fast DDS's 20 s lease, no participant id of its own) as
+    the user's profile file: 19 of 20 within 2 s, the longest 2.0-2.4 s, in two rows of three (and
+    by Fast DDS's 3 s periodic announcement and heartbeat before that: the longest 6.1 s, so the 5 s
+    bound failed). ``test_participant_ids`` holds the participant id claim itself.
     """
     states = probe.record(JointState, topics.JOINT_STATES)
     lockstep_graph(graph, probe, states)
