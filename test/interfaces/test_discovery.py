@@ -63,6 +63,7 @@ def registry(tmp_path, monkeypatch):
     monkeypatch.setattr(discovery, "registry_dir", lambda: tmp_path)
     monkeypatch.setattr(discovery, "_claimed", {})
     monkeypatch.setattr(discovery, "_unclaimed", set())
+    monkeypatch.setattr(discovery.atexit, "register", lambda *args: None)  # no release into the real registry
     monkeypatch.setattr(discovery, "_port_free", lambda domain, k: True)
     return tmp_path
 
