@@ -106,6 +106,9 @@ def main() -> int:
     parser = run_parser(__doc__, 1000.0, 600.0, 30.0)
     parser.add_argument("--no-record", action="store_true", help="run the nodes without the recorder")
     args = parser.parse_args()
+    from pam_interfaces.runtime.discovery import use_discovery_profile
+
+    use_discovery_profile(claim_id=False)  # the nodes' discovery periods for this process's own contexts too
     check_run(parser, args)
 
     from diagnostic_msgs.msg import DiagnosticArray

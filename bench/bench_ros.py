@@ -248,12 +248,15 @@ def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
              "trajectory_node": (JointTrajectory, topics.DESIRED_TRAJECTORY)}
     current = {"name": ""}
 
-    def seen(name: str) -> None:
-        if current["name"] == name:
+    def seen(name: str, msg) -> None:
+        # the simulator's first state is t_0 = 0: a state this process published for the controller
+        # (stamped from one period on) that arrives late is not it
+        t_0 = name != "sim_node" or (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
+        if current["name"] == name and t_0:
             first.setdefault(name, time.perf_counter())
 
     for name, (kind, topic) in watch.items():
-        node.create_subscription(kind, topic, lambda _msg, name=name: seen(name), qos_for(topic).to_rclpy())
+        node.create_subscription(kind, topic, lambda msg, name=name: seen(name, msg), qos_for(topic).to_rclpy())
     states = node.create_publisher(JointState, topics.JOINT_STATES, publisher_qos(topics.JOINT_STATES).to_rclpy())
     clock = node.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK).to_rclpy())
     scenario = load_scenario(config)
@@ -354,6 +357,9 @@ def main() -> int:
     parser.add_argument("--skip-realtime", action="store_true", help="no realtime run and no minimal loop")
     parser.add_argument("--skip-lockstep", action="store_true", help="no cold starts, probes or lockstep runs")
     args = parser.parse_args()
+    from pam_interfaces.runtime.discovery import use_discovery_profile
+
+    use_discovery_profile(claim_id=False)  # the nodes' discovery periods for this process's own contexts too
     if args.clock_ab < 0 or args.ab_runs < 1:
         parser.error("--clock-ab must be >= 0 and --ab-runs >= 1")
     compute, compute_cpu = step_compute_s(args.config)
