@@ -1,5 +1,5 @@
 """``pam-arm record``'s topic selection (-a, -e, -x), as ``ros2 bag record`` selects."""
-from pam_sim.graph.record import TopicSelection
+from pam_sim.graph.record_selection import TopicSelection
 
 
 def test_all_regex_and_exclude():

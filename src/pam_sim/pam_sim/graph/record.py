@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import functools
 import math
 from pathlib import Path
-import re
 import shutil
 import sys
 import time
@@ -52,6 +51,7 @@ from pam_interfaces.topics import suite_topic
 from pam_sim.bags.durable import COMPRESSIONS
 from pam_sim.bags.writer import STORAGES, BagWriter, RecordError, Split, TopicRecord
 from pam_sim.graph.api import adapted_qos, message_class, offered_profiles, take_queued, topic_types
+from pam_sim.graph.record_selection import TopicSelection, regex_argument
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rclpy.qos import QoSProfile
@@ -100,27 +100,6 @@ class SequenceGaps:
         if seq is None or prev is None or seq <= prev + 1:
             return 0
         return seq - prev - 1 if publishers() == 1 else 0
-
-
-@dataclass(frozen=True)
-class TopicSelection:
-    """Which graph topics to record besides the named ones, as ``ros2 bag record`` selects them.
-
-    Every topic (``-a``), those whose fully qualified name matches ``regex`` (``-e``, Python
-    ``re.search``), minus those matching ``exclude`` (``-x``, which also drops named ones).
-    """
-
-    all: bool = False
-    regex: Optional[str] = None
-    exclude: Optional[str] = None
-
-    def wants(self, name: str) -> bool:
-        """Whether ``name`` (fully qualified), not named on the command line, is recorded."""
-        return (self.all or (self.regex is not None and re.search(self.regex, name) is not None)) and self.keeps(name)
-
-    def keeps(self, name: str) -> bool:
-        """Whether ``name`` escapes ``exclude``."""
-        return self.exclude is None or re.search(self.exclude, name) is None
 
 
 @dataclass
@@ -350,24 +329,15 @@ def record(
 
 
 # ------------------------------------------------------------------------------------- CLI
-def _pattern(text: str) -> str:
-    """Argparse type of ``-e``/``-x``: a valid regular expression."""
-    try:
-        re.compile(text)
-    except re.error as exc:
-        raise argparse.ArgumentTypeError(f"invalid regular expression {text!r}: {exc}") from None
-    return text
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``pam-arm record``."""
     parser.add_argument("topics", nargs="*", metavar="TOPIC",
                         help=f"topics to record (default: every suite topic: {' '.join(DEFAULT_TOPICS)})")
     parser.add_argument("-a", "--all", action="store_true",
                         help="also record every other topic of the graph, as it appears")
-    parser.add_argument("-e", "--regex", metavar="RE", type=_pattern,
+    parser.add_argument("-e", "--regex", metavar="RE", type=regex_argument,
                         help="also record the graph's topics whose full name matches RE (Python re.search)")
-    parser.add_argument("-x", "--exclude", metavar="RE", type=_pattern,
+    parser.add_argument("-x", "--exclude", metavar="RE", type=regex_argument,
                         help="record no topic whose full name matches RE (named ones and suite ones included)")
     parser.add_argument("-o", "--output", required=True, type=Path, metavar="BAG",
                         help="bag directory to create (must not exist)")
