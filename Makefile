@@ -37,12 +37,13 @@ $(STAMP): $(PKG_FILES)
 	$(BIN)/pam-arm --version
 	touch $@
 
-# The test processes keep compiled bytecode (under $(PYCACHE), out of the source tree) even where the
-# environment sets PYTHONDONTWRITEBYTECODE: pytest stores its assertion-rewritten test modules only as
-# bytecode, so without it every run and every xdist worker rewrites and compiles all of test/ again (about
-# 4 s a process on a 2-core machine), and every CLI a test starts compiles the sources anew.
-PYCACHE := $(CURDIR)/$(VENV)/pycache
-TEST_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(PYCACHE)
+# The test processes keep compiled bytecode (in __pycache__, ignored by git; `make clean` removes it) even
+# where the environment sets PYTHONDONTWRITEBYTECODE: pytest stores its assertion-rewritten test modules
+# only as bytecode, so without it every run and every xdist worker rewrites and compiles all of test/ again
+# (about 4 s a process on a 2-core machine), and every CLI a test starts compiles the sources anew. Not
+# PYTHONPYCACHEPREFIX: Python then ignores the bytecode pip installed, and on a fresh clone each of the first
+# node processes compiled numpy, scipy and rclpy again (3.8 s against 0.85 s to import a node's modules).
+TEST_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PYTHONDONTWRITEBYTECODE=
 
 test: $(STAMP)
 	$(TEST_ENV) $(BIN)/python -m pytest -q --require-ros test $(wildcard src/*/test)
