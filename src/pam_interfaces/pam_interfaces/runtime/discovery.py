@@ -67,6 +67,11 @@ def registry_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"pam_arm-{os.getuid()}"
 
 
+def _registry_file(domain: int, directory: Path | None) -> Path:
+    """Return the registry of ROS domain ``domain`` (in ``directory``, default :func:`registry_dir`)."""
+    return (registry_dir() if directory is None else directory) / f"participants-domain{domain}.json"
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -125,7 +130,7 @@ def claim_participant_id(domain: int, pid: int | None = None, now: float | None 
     """
     pid = os.getpid() if pid is None else pid
     now = time.monotonic() if now is None else now
-    path = (registry_dir() if directory is None else directory) / f"participants-domain{domain}.json"
+    path = _registry_file(domain, directory)
     with _locked(path):
         held = _read(path)
         for key, entry in list(held.items()):
@@ -147,7 +152,7 @@ def release_participant_id(domain: int, participant_id: int, pid: int | None = N
                            directory: Path | None = None) -> None:
     """Give back ``participant_id`` if ``pid`` (default: this process) still holds it."""
     pid = os.getpid() if pid is None else pid
-    path = (registry_dir() if directory is None else directory) / f"participants-domain{domain}.json"
+    path = _registry_file(domain, directory)
     with contextlib.suppress(OSError), _locked(path):
         held = _read(path)
         if held.get(str(participant_id), {}).get("pid") == pid:
