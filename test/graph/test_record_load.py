@@ -4,12 +4,12 @@ Two tests:
 
 * the lockstep graph runs a bounded paper scenario while two busy-loop processes load both
   cores, ``pam-arm record`` records every suite topic and is stopped (SIGSTOP) mid-run while
-  the simulator publishes ``STALL_STATES`` states (counted by a listener in this process, not
-  timed); the verdict is by stamps: every lockstep state the simulator published (t = 0 to its
-  last step) must be in the bag. Checked in a scratch copy with ``CONTROL_PUBLISHER_DEPTH`` = 1:
-  the recorder then lost 799-800 messages of each control topic (2 runs) and the test failed (a
-  form of this test stalled for 1 s of wall time passed with depth-1 publishers too, the
-  self-paced loop having sent fewer states than the transport holds);
+  the simulator publishes ``STALL_STATES`` states (counted by a listener in this process), for
+  at most ``STALL_LIMIT_S``; the verdict is by stamps: every lockstep state the simulator published
+  (t = 0 to its last step) must be in the bag. Checked in a scratch copy with ``CONTROL_PUBLISHER_DEPTH`` = 1:
+  the recorder then lost 799-800 messages of each control topic (2 runs, quiet) and 119-142 (2 runs
+  at load 11, the stall ended by its time limit), and the test failed each time. Beside a third busy
+  loop (load 13) it passed 3 of 3 with today's depth;
 * the recorder is stopped while a writer with the contract's publisher profile
   (``qos.publisher_qos``) sends ``STOPPED_SAMPLES`` numbered states, more than the transport
   holds for a stopped reader and fewer than ``qos.CONTROL_PUBLISHER_DEPTH``: the samples the
@@ -37,6 +37,7 @@ from test_record import node, start_recorder, wait_matched  # noqa: F401  (node:
 
 from pam_interfaces import qos, topics
 from pam_interfaces.layout import pack_joint_state
+from pam_interfaces.runtime.discovery import LEASE_S
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -48,8 +49,13 @@ WATCHDOG_S = 10.0
 STALL_AFTER_STATES, STALL_STATES = 300, 700
 """The recorder is stopped (SIGSTOP) once a listener in this process has heard lockstep step
 STALL_AFTER_STATES, and resumed once it has heard STALL_STATES steps more: above the 340-590 states the
-transport holds for a stopped reader, below the publishers' history of 1,000 with room for the
-listener's own lag behind a fast lockstep (it ran 200 states behind under load)."""
+transport holds for a stopped reader, below the publishers' history (qos.CONTROL_PUBLISHER_DEPTH = 5,000)
+with room for the listener's own lag behind a fast lockstep: 200 states beside the test's two busy loops,
+about 1,100 beside a third (when the history was 1,000, the recorder then lost 811 states)."""
+STALL_LIMIT_S = LEASE_S / 2
+"""Longest stop of the recorder [s]. A participant silent for its lease (``LEASE_S``) is dropped by the
+others, and its readers matched again later start from the writers' newest sample: a loaded lockstep took
+7.9 s for the stall's states once, and the recorder lost 708-791 states of each control topic."""
 WAIT_S = 300.0
 """Bound [s] on each wait for the run to get somewhere (a loaded machine)."""
 CONTROL_TOPICS = (topics.JOINT_STATES, topics.PRESSURE_COMMANDS, topics.MUSCLE_PRESSURES)
@@ -131,8 +137,10 @@ def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node)
         _spin_until(node, sub, lambda: newest[0] >= STALL_AFTER_STATES, WAIT_S)
         rec.send_signal(signal.SIGSTOP)  # a subscriber that falls behind (page fault, GC, scheduling)
         try:
-            stalled_from = newest[0]
-            _spin_until(node, sub, lambda: newest[0] >= stalled_from + STALL_STATES, WAIT_S)
+            stalled_from, resume_at = newest[0], time.monotonic() + STALL_LIMIT_S
+            _spin_until(node, sub, lambda: newest[0] >= stalled_from + STALL_STATES or time.monotonic() > resume_at,
+                        WAIT_S)
+            print(f"recorder stopped while the listener heard states {stalled_from}-{newest[0]}")
         finally:
             rec.send_signal(signal.SIGCONT)
         sim_out, _ = procs["sim_node"].communicate(timeout=400)
@@ -168,7 +176,7 @@ STOPPED_SAMPLES = 900
 """States sent while the recorder is stopped (0.9 s at 1 kHz). Fast DDS's shared-memory transport
 held 340-590 states for a stopped reader here (measured with depth-1 writers: 1-2 joints, 0.5-2 s
 stalls at 0.5-1 kHz); the rest must come from the writer's history of
-qos.CONTROL_PUBLISHER_DEPTH = 1000."""
+qos.CONTROL_PUBLISHER_DEPTH = 5000."""
 ACK_TIMEOUT_S = 60.0
 """Bound on the wait for the recorder to acknowledge everything after it resumes [s] (the writer's
 periodic heartbeat, which starts the repair, comes every few seconds)."""
@@ -241,7 +249,7 @@ def test_a_stall_longer_than_the_transport_holds_is_repaired_from_the_publishers
 
 
 SUSTAINED_S = 15.0
-"""Length [s] of the sustained run below: 15 x the publishers' 1000-sample history at 1 kHz."""
+"""Length [s] of the sustained run below: 3 x the publishers' 5000-sample history at 1 kHz."""
 
 
 def test_a_recorder_beside_cpu_hogs_keeps_up_with_three_control_topics_at_1_khz(tmp_path, node):  # noqa: F811 - imported pytest fixture

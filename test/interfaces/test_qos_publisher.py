@@ -8,7 +8,7 @@ from pam_interfaces import qos, topics
 def test_control_publishers_keep_history_and_match_the_newest_only_readers(name):
     pub, sub = qos.publisher_qos(name), qos.qos_for(name)
     assert sub is qos.CONTROL_QOS and sub.depth == 1
-    assert pub.depth == qos.CONTROL_PUBLISHER_DEPTH >= 1000  # 1 s of samples at the paper's 1 kHz
+    assert pub.depth == qos.CONTROL_PUBLISHER_DEPTH >= 5000  # 5 s of samples at the paper's 1 kHz
     assert (pub.reliability, pub.durability, pub.history) == (sub.reliability, sub.durability, sub.history)
     assert qos.compatible(pub.to_rclpy(), sub.to_rclpy())
 

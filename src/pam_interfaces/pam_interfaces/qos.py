@@ -18,8 +18,8 @@ Choices (also in ``docs/interfaces.md``)
     * subscriber depth 1 because these are "latest value" signals: in realtime mode
       a node that falls behind must act on the newest state/command, never work
       through a backlog of stale ones.
-    * publisher depth :data:`CONTROL_PUBLISHER_DEPTH` (1000 samples: 1 s at the
-      paper's 1 kHz, 0.1 s at the schema's highest ``control_rate_hz``, 10 kHz) because a
+    * publisher depth :data:`CONTROL_PUBLISHER_DEPTH` (5000 samples: 5 s at the
+      paper's 1 kHz, 0.5 s at the schema's highest ``control_rate_hz``, 10 kHz) because a
       reliable KEEP_LAST writer drops a sample from its history once ``depth`` newer ones
       are published, whether or
       not every reader has it. With depth 1 a slower third-party reader (a recorder
@@ -218,9 +218,13 @@ def qos_for(topic: str) -> QosSpec:
     raise KeyError(f"{topic!r} is not a pam_interfaces topic; known: {sorted(_BY_TOPIC)}")
 
 
-CONTROL_PUBLISHER_DEPTH: Final[int] = 1000
-"""History depth of the control topics' publishers (see the module docstring): 1 s of samples at 1 kHz.
-A reader that falls further behind than this loses the oldest samples."""
+CONTROL_PUBLISHER_DEPTH: Final[int] = 5000
+"""History depth of the control topics' publishers (see the module docstring): 5 s of samples at 1 kHz.
+A reader that falls further behind than this loses the oldest samples. The margin is for starved
+readers: a listener in ``test_record_load`` fell 1,100 states behind a lockstep run beside a CPU hog.
+Measured here at depth 1,000 and 5,000 alike: a publisher adds 2.9 MB of RSS, 8,000 published
+``JointState`` messages 0.09 MB more, and a publish takes 17-23 us. A reader silent for longer than
+the discovery lease (``runtime.discovery.LEASE_S``) is dropped whatever the depth."""
 
 
 def publisher_qos(topic: str) -> QosSpec:
