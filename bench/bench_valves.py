@@ -4,7 +4,7 @@
     python bench/bench_valves.py [--periods 2000] [--realtime-priority P]
 
 * µs per control period (``apply`` + ``read``, 2 joints = 4 muscles) of the mock, the Modbus
-  TCP backend against the simulated regulator bank (pymodbus server on 127.0.0.1) and the
+  TCP backend against the simulated coupler (pam_sim.nodes.valves.peers, on 127.0.0.1) and the
   serial backend against the simulated board (pseudo-terminal pair): median, 99th percentile
   and the control rate the 99th percentile sustains. Each peer serves from a child process
   (its own interpreter, as a real device has its own CPU), so the figure is the driver's
@@ -15,11 +15,11 @@
 * the driver's own CPU time per period (this thread's, Python and system calls), apart from its
   waits for the peer;
 * the Modbus TCP backend against a minimal peer that answers every request at once with fixed
-  values (no register bank, no protocol library): the client's own cost plus loopback, as against
-  a coupler that answers in hardware; the difference of the medians is the simulated coupler's own
-  answer time (pymodbus's server in Python);
+  values (no register bank): the client's own cost plus loopback, as against a coupler that
+  answers in hardware; the difference of the medians is the simulated coupler's own answer time
+  (its register model and regulator bank in Python);
 * time from a fault's injection to the backend raising: peer gone, answer stalled past
-  ``timeout_s``, garbled frame (serial).
+  ``timeout_s``, a Modbus exception answer (Modbus TCP), garbled frame (serial).
 
 Targets: a period's p99 within 0.3 ms (Modbus TCP) and 1 ms (serial) at the paper's 1 kHz. Prints
 ``BENCH name value unit`` lines (bench/README.md).
@@ -57,8 +57,8 @@ CMD = np.array([[4e5, 2e5], [3e5, 1e5]])
 def modbus_answers(data: bytearray) -> bytes:
     """Answers to the complete Modbus TCP requests at the start of ``data`` (taken from it).
 
-    A write is confirmed, a read answered with register values 0, 1, 2, ...: no register bank, no
-    protocol library, so a period against it is the client's own cost plus loopback.
+    A write is confirmed, a read answered with register values 0, 1, 2, ...: no register bank, so a
+    period against it is the client's own cost plus loopback.
     """
     out = []
     while len(data) >= 12 and len(data) >= 6 + int.from_bytes(data[4:6], "big"):
@@ -186,7 +186,8 @@ def open_backend(config):
 
 
 INJECT = {"stop": lambda peer: peer.vanish(), "stall": lambda peer: peer.set("stall_s", 0.5),
-          "silent": lambda peer: peer.set("silent", True), "garble": lambda peer: peer.set("garble_next", True)}
+          "silent": lambda peer: peer.set("silent", True), "garble": lambda peer: peer.set("garble_next", True),
+          "exception": lambda peer: peer.set("exception", 4)}
 
 
 def detection_s(kind: str, fault: str) -> float:
@@ -255,9 +256,10 @@ def main() -> int:
     figure("valves.modbus_minimal_peer_period_p99_us", p99, f"us/period (target <= {TARGET_US['modbus']:g})")
     figure("valves.modbus_coupler_answer_p50_us", periods["modbus"] - p50,
            "us/period (the simulated coupler's answers beyond fixed ones: period p50 - minimal peer p50)")
-    for kind, faults in (("modbus", ("stop", "stall")), ("serial", ("stop", "silent", "garble"))):
+    for kind, faults in (("modbus", ("stop", "stall", "exception")), ("serial", ("stop", "silent", "garble"))):
         for fault in faults:
-            name = {"stop": "peer_gone", "stall": "timeout", "silent": "timeout", "garble": "garbled"}[fault]
+            name = {"stop": "peer_gone", "stall": "timeout", "silent": "timeout", "garble": "garbled",
+                    "exception": "exception"}[fault]
             figure(f"valves.{kind}_detect_{name}_ms", 1e3 * detection_s(kind, fault),
                    "ms from injection to fault (timeout_s 50 ms)")
     return 0

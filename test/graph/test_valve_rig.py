@@ -1,6 +1,6 @@
 """The valve driver against live simulated hardware on loopback.
 
-A pymodbus server on 127.0.0.1 holding a regulator bank with a first-order lag, and a
+A simulated Modbus TCP coupler on 127.0.0.1 holding a regulator bank with a first-order lag, and a
 simulated valve board on a pseudo-terminal pair (pam_sim.nodes.valves.peers; each serves
 from a child process, so the probe's work in this process cannot delay its answers).
 

@@ -2,8 +2,8 @@
 
 The peer is the other end of a socket pair: each test writes the exact answer bytes, so every
 fault kind (exception, wrong answer, timeout, closed link, late answer to a request given up)
-is shown byte for byte. The backend against a full Modbus server (pymodbus's) is tested in
-test_valves.py.
+is shown byte for byte. The backend against the simulated coupler (pam_sim.nodes.valves.peers) is
+tested in test_valves.py, the coupler's server against pymodbus's client in test_modbus_server.py.
 """
 from __future__ import annotations
 

@@ -270,6 +270,27 @@ def test_an_answer_later_than_the_timeout_is_a_timeout_fault(peer):
     peer.stall_s = 0.0
 
 
+def test_a_modbus_exception_is_a_device_fault_naming_its_code():
+    peer = ModbusRegulatorPeer(N, lag_s=0.01)
+    try:
+        backend = open_backend(peer)
+        backend.apply(CMD)
+        backend.read()
+        peer.exception = 4
+        with pytest.raises(BackendFault, match=r"exception 4 \(server device failure\)") as info:
+            backend.apply(CMD)
+        assert info.value.kind == "device"
+        cfg = peer.valves_config()
+        cfg["modbus"]["setpoint"] = {**cfg["modbus"]["setpoint"], "address": 254}  # past the coupler's registers
+        peer.exception = 0
+        backend = backend_module("modbus").BACKEND(N, **read_valves(cfg, N).options)
+        with pytest.raises(BackendFault, match=r"exception 2 \(illegal data address\)") as info:
+            backend.apply(CMD)
+        assert info.value.kind == "device"
+    finally:
+        peer.stop()
+
+
 def test_a_garbled_answer_is_a_frame_fault_and_a_garbled_request_is_never_applied():
     board = SerialBoardPeer(N)
     try:

@@ -3,7 +3,7 @@
 The interface (:mod:`.base`), the mock (:mod:`.mock`), Modbus TCP (:mod:`.modbus`,
 register maps in :mod:`.registers`), serial boards (:mod:`.serial_link`, line protocol in
 :mod:`.protocol`), the ``valves`` config section (:mod:`.settings`) and simulated peers
-for tests and benchmarks (:mod:`.peers`).
+for tests and benchmarks (:mod:`.peers`; the coupler's Modbus TCP server in :mod:`.modbus_server`).
 
 :data:`BACKENDS` is the one registry of backend names. Each backend module defines
 ``settings(data, n_joints, where)`` (validated constructor arguments from its config

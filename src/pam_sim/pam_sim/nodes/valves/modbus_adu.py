@@ -33,8 +33,9 @@ EXCEPTIONS: Final[dict[int, str]] = {
     11: "gateway target device failed to respond",
 }
 """Modbus exception codes and their names (Modbus Application Protocol v1.1b3, section 7)."""
-_HEADER: Final = struct.Struct(">HHHB")
-_MAX_LENGTH: Final[int] = 254
+HEADER: Final = struct.Struct(">HHHB")
+"""MBAP header: transaction id, protocol id (0), length of what follows, unit id."""
+MAX_LENGTH: Final[int] = 254
 """Largest MBAP length field: unit id + a PDU of at most 253 bytes."""
 _STALE_WINDOW: Final[int] = 1024
 """Transaction ids given up on that are still skipped when their answer arrives late."""
@@ -147,16 +148,16 @@ class AduLink:
     def _frame(self) -> tuple[int, int, bytes] | None:
         """Take one complete ADU from the receive buffer: (transaction id, unit id, PDU); None if incomplete."""
         rx = self._rx
-        if len(rx) < _HEADER.size:
+        if len(rx) < HEADER.size:
             return None
-        tid, protocol, length, unit = _HEADER.unpack_from(rx)
-        if protocol != 0 or not 2 <= length <= _MAX_LENGTH:
+        tid, protocol, length, unit = HEADER.unpack_from(rx)
+        if protocol != 0 or not 2 <= length <= MAX_LENGTH:
             raise BackendFault("frame", f"answer from {self._where}: MBAP header with protocol {protocol}, "
                                         f"length {length} (not Modbus TCP)")
         size = 6 + length
         if len(rx) < size:
             return None
-        pdu = bytes(rx[_HEADER.size:size])
+        pdu = bytes(rx[HEADER.size:size])
         del rx[:size]
         return tid, unit, pdu
 

@@ -3,8 +3,9 @@
 * :class:`RegulatorBank`: 2n proportional pressure regulators, each reaching its setpoint
   through a first-order lag, with an optional device watchdog and injectable faults
   (a stuck valve, a burst muscle);
-* :class:`ModbusRegulatorPeer`: that bank behind a pymodbus TCP server on 127.0.0.1
-  (register map :data:`MODBUS_MAP`), which can stall its answers or vanish;
+* :class:`ModbusRegulatorPeer`: that bank behind a Modbus TCP coupler on 127.0.0.1 (register
+  map :data:`MODBUS_MAP`; the protocol in :mod:`~pam_sim.nodes.valves.modbus_server`), which can
+  stall its answers, answer with a Modbus exception or vanish;
 * :class:`SerialBoardPeer`: that bank behind the line protocol on a pseudo-terminal pair
   (``os.openpty``), which can garble a frame, stop answering or hang up.
 
@@ -16,8 +17,7 @@ this module, which is why it lives in the package rather than under test/.
 """
 from __future__ import annotations
 
-import asyncio
-from collections.abc import Callable
+from collections.abc import Sequence
 import os
 import select
 import socket
@@ -30,6 +30,7 @@ import numpy as np
 
 from pam_sim.nodes.valves import protocol
 from pam_sim.nodes.valves.base import FirstOrderLag, FloatArray
+from pam_sim.nodes.valves.modbus_server import ModbusError, ModbusServer
 
 MODBUS_MAP: Final[dict[str, Any]] = {
     "setpoint": {"address": 0, "format": "uint16", "counts_min": 0, "counts_max": 10000, "pa_min": 0.0,
@@ -41,6 +42,7 @@ MODBUS_MAP: Final[dict[str, Any]] = {
 """The simulated coupler's registers: setpoints from 0, feedback (input registers) from 100,
 100 Pa per count; register 200 is its fieldbus watchdog [ms] (0 = off)."""
 _BANK_SIZE: Final[int] = 256
+"""Registers of the simulated coupler (addresses 0..255)."""
 
 
 class RegulatorBank:
@@ -118,77 +120,14 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-class _LoopThread:
-    """An asyncio loop in a daemon thread."""
-
-    def __init__(self) -> None:
-        self.loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self.loop.run_forever, daemon=True)
-        self._thread.start()
-
-    def run(self, coro: Any, timeout: float = 10.0) -> Any:
-        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
-
-    def stop(self) -> None:
-        async def cancel_all() -> None:
-            for task in asyncio.all_tasks():
-                if task is not asyncio.current_task():
-                    task.cancel()
-
-        self.run(cancel_all())
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self._thread.join(5.0)
-
-
-def _lean_server(server_class: type, stall_s: Callable[[], float]) -> type:
-    """Return ``server_class`` (pymodbus) whose connections answer with less work per request.
-
-    * pymodbus's handler schedules each decoded request with ``run_coroutine_threadsafe`` from the
-      loop's own thread: a write to the loop's self-pipe and one more ``epoll`` turn per request. The
-      request coroutine never suspends here (the datastore action awaits nothing), so it is run to its
-      end at once; an answer delayed by ``stall_s()`` [s] > 0 is run that much later.
-    * The answers of one loop turn (a period's pipelined requests) leave in one socket write, so the
-      client wakes once for them, as from a coupler that answers a received frame at once.
-    """
-    from pymodbus.server.requesthandler import ServerRequestHandler
-
-    class Handler(ServerRequestHandler):
-        _out: list[bytes] | None = None
-
-        def handle_later(self, pdu: Any, addr: Any) -> None:
-            if delay := stall_s():
-                self.loop.call_later(delay, self._answer, pdu, addr)
-            else:
-                self._answer(pdu, addr)
-
-        def _answer(self, pdu: Any, addr: Any) -> None:
-            coroutine = self.handle_request(pdu, addr)
-            try:
-                coroutine.send(None)
-            except StopIteration:
-                return
-            coroutine.close()
-            raise RuntimeError("the simulated coupler's request handler suspended (it must not await)")
-
-        def send(self, data: bytes, addr: Any = None) -> None:
-            if self._out is None:
-                self._out = []
-                self.loop.call_soon(self._flush, addr)
-            self._out.append(data)
-
-        def _flush(self, addr: Any) -> None:
-            data, self._out = b"".join(self._out or ()), None
-            super().send(data, addr)
-
-    class Server(server_class):  # type: ignore[misc, valid-type]
-        def callback_new_connection(self) -> Any:
-            return Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
-
-    return Server
-
-
 class ModbusRegulatorPeer:
-    """A :class:`RegulatorBank` behind a pymodbus Modbus TCP server on 127.0.0.1.
+    """A :class:`RegulatorBank` behind a Modbus TCP coupler on 127.0.0.1 (register map :data:`MODBUS_MAP`).
+
+    The coupler is a file of :data:`_BANK_SIZE` registers, read by functions 3 and 4 alike and
+    written by 6 and 16 (:class:`~pam_sim.nodes.valves.modbus_server.ModbusServer`): a write of the
+    setpoint registers sets the bank's setpoints, a write of the watchdog register its watchdog
+    [ms], a read of the feedback registers measures the bank first; registers outside the file are
+    exception 2 (illegal data address).
 
     Parameters
     ----------
@@ -201,45 +140,42 @@ class ModbusRegulatorPeer:
     """
 
     def __init__(self, n_joints: int, lag_s: float = 0.02, port: int | None = None) -> None:
-        import logging
-
-        from pymodbus.server import ModbusTcpServer
-        from pymodbus.simulator import DataType, SimData, SimDevice
-
-        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
         self.channels = 2 * n_joints
         self.bank = RegulatorBank(self.channels, lag_s)
-        self.port = free_port() if port is None else port
+        self.registers = [0] * _BANK_SIZE
         self.stall_s = 0.0
         """Delay of every answer [s] (> the driver's timeout_s = a timeout fault)."""
+        self.exception = 0
+        """Answer every request with this Modbus exception code (0 = serve normally)."""
         self.requests = 0
-        device = SimDevice(id=0, simdata=[SimData(0, count=_BANK_SIZE, values=0, datatype=DataType.REGISTERS)],
-                           action=self._action)
-        self._thread = _LoopThread()
-        server_class = _lean_server(ModbusTcpServer, lambda: self.stall_s)
+        self._server = ModbusServer(self, port, stall_s=lambda: self.stall_s)
+        self.port = self._server.port
 
-        async def make() -> Any:
-            server = server_class(device, address=("127.0.0.1", self.port))
-            await server.serve_forever(background=True)
-            return server
-
-        self._server = self._thread.run(make())
-
-    async def _action(self, fc: int, start: int, address: int, count: int, registers: list[int],
-                      values: list[int] | None) -> None:
+    def _access(self, address: int, count: int) -> None:
         self.requests += 1
-        sp, fb, wd = (MODBUS_MAP[k]["address"] for k in ("setpoint", "feedback", "watchdog"))
-        if values is not None and address == wd:
+        if self.exception:
+            raise ModbusError(self.exception)
+        if address + count > _BANK_SIZE:
+            raise ModbusError(2)
+
+    def read(self, address: int, count: int) -> list[int]:
+        """Return ``count`` registers from ``address``; the feedback registers measure the bank."""
+        self._access(address, count)
+        fb = MODBUS_MAP["feedback"]["address"]
+        if address < fb + self.channels and address + count > fb:
+            self.registers[fb:fb + self.channels] = [min(max(round(p / 100.0), 0), 0xFFFF)
+                                                     for p in self.bank.measure().tolist()]
+        return self.registers[address:address + count]
+
+    def write(self, address: int, values: Sequence[int]) -> None:
+        """Store registers from ``address``; a write from the watchdog or a setpoint register acts on the bank."""
+        self._access(address, len(values))
+        self.registers[address:address + len(values)] = values
+        sp, wd = MODBUS_MAP["setpoint"]["address"], MODBUS_MAP["watchdog"]["address"]
+        if address == wd:
             self.bank.watchdog_s = values[0] / 1000.0
-        elif values is not None and sp <= address < sp + self.channels:
-            current = [registers[sp - start + i] for i in range(self.channels)]
-            current[address - sp:address - sp + len(values)] = values
-            self.bank.write(np.array(current, dtype=float) * 100.0)
-        elif values is None and address < fb + self.channels and address + count > fb:
-            counts = np.clip(np.rint(self.bank.measure() / 100.0), 0, 0xFFFF).astype(int)
-            for i, c in enumerate(counts):
-                registers[fb - start + i] = int(c)
-        return None
+        elif sp <= address < sp + self.channels:
+            self.bank.write(np.array(self.registers[sp:sp + self.channels], dtype=float) * 100.0)
 
     def valves_config(self, timeout_s: float = 0.05) -> dict[str, Any]:
         """Return the ``valves`` section that drives this peer."""
@@ -248,10 +184,7 @@ class ModbusRegulatorPeer:
 
     def stop(self) -> None:
         """Vanish: close the server and every connection (a peer gone mid-run)."""
-        if self._server is not None:
-            self._thread.run(self._server.shutdown())
-            self._thread.stop()
-            self._server = None
+        self._server.stop()
 
 
 class SerialBoardPeer:

@@ -26,7 +26,9 @@ WORD_ORDERS: Final = ("big", "little")
 TABLES: Final = ("holding", "input")
 """Where feedback is read: holding registers (function 3) or input registers (function 4)."""
 MAX_REGISTERS_PER_REQUEST: Final[int] = 123
-"""Modbus limit of one write-multiple-registers request (reads allow 125)."""
+"""Modbus limit of one write-multiple-registers request."""
+MAX_REGISTERS_PER_READ: Final[int] = 125
+"""Modbus limit of one read-registers request."""
 
 
 @dataclass(frozen=True)
