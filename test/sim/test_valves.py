@@ -90,6 +90,18 @@ def test_register_runs_group_contiguous_values_and_scaling_clamps():
     assert words == [[0xFFFF, 0xFFFE]] and RegisterMap((0,), "int32", "little").pack([-2]) == [[0xFFFE, 0xFFFF]]
 
 
+@pytest.mark.parametrize("c0, c1, p0, p1", [(0, 10000, 0.0, 1e6), (30000, -2000, -1e5, 9e5), (3, 7, 123.4, 567.8)])
+def test_scaling_rounds_half_to_even_and_clamps_like_the_formula(c0, c1, p0, p1):
+    m = RegisterMap(tuple(range(64)), "int16", "big", c0, c1, p0, p1)
+    rng = np.random.default_rng(7)
+    halves = p0 + (np.arange(-3, 29) + 0.5) * (p1 - p0) / (c1 - c0)  # values exactly between two counts
+    p = np.concatenate([halves, rng.uniform(-2e6, 3e6, 32)])
+    expected = np.clip(np.rint(c0 + (p - p0) * (c1 - c0) / (p1 - p0)), min(c0, c1), max(c0, c1))
+    assert m.to_counts(p) == expected.astype(int).tolist()
+    counts = rng.integers(-32768, 32767, 64, endpoint=True).tolist()
+    np.testing.assert_array_equal(m.to_pa(counts), p0 + (np.array(counts, float) - c0) * (p1 - p0) / (c1 - c0))
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"addresses": (0, 1), "format": "int32"}, "overlap"),
     ({"addresses": (0,), "counts_max": 70000}, "counts_max"),

@@ -177,7 +177,7 @@ class ModbusBackend:
     def apply(self, pressures_pa: FloatArray) -> None:
         """Write the setpoints (n, 2) [Pa gauge], one request per contiguous run, and request the feedback."""
         p = np.asarray(pressures_pa, dtype=float)
-        if p.shape != self._shape or not np.all(np.isfinite(p)):
+        if p.shape != self._shape or not np.isfinite(p).all():
             raise ValueError(f"modbus backend expects finite pressures of shape {self._shape}, got {p!r}")
         if self._reads:  # an earlier period's reads never taken: their answers are skipped as they arrive
             self._reads.clear()

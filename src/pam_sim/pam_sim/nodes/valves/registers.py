@@ -108,16 +108,19 @@ class RegisterMap:
         return tuple((start, tuple(idx)) for start, idx in runs)
 
     def to_counts(self, pressures_pa: FloatArray) -> list[int]:
-        """Flat pressures [Pa] → register values, rounded and clamped to [counts_min, counts_max]."""
-        p = np.asarray(pressures_pa, dtype=float).reshape(-1)
-        c = self.counts_min + (p - self.pa_min) * (self.counts_max - self.counts_min) / (self.pa_max - self.pa_min)
+        """Flat finite pressures [Pa] → register values, rounded (half to even), clamped to [counts_min, counts_max].
+
+        In Python floats, value by value: for a handful of values cheaper than numpy's per-call overhead.
+        """
+        c0, dc, p0, dp = self.counts_min, self.counts_max - self.counts_min, self.pa_min, self.pa_max - self.pa_min
         lo, hi = sorted((self.counts_min, self.counts_max))
-        return [int(v) for v in np.clip(np.rint(c), lo, hi)]
+        return [min(max(round(c0 + (p - p0) * dc / dp), lo), hi)
+                for p in np.asarray(pressures_pa, dtype=float).reshape(-1).tolist()]
 
     def to_pa(self, counts: list[int]) -> FloatArray:
         """Register values → flat pressures [Pa] (not clamped)."""
-        c = np.asarray(counts, dtype=float)
-        return self.pa_min + (c - self.counts_min) * (self.pa_max - self.pa_min) / (self.counts_max - self.counts_min)
+        c0, dc, p0, dp = self.counts_min, self.counts_max - self.counts_min, self.pa_min, self.pa_max - self.pa_min
+        return np.array([p0 + (c - c0) * dp / dc for c in counts], dtype=float)
 
     def pack(self, counts: list[int]) -> list[list[int]]:
         """Register values → the words of each run (:meth:`runs` order)."""
