@@ -90,6 +90,18 @@ def test_register_runs_group_contiguous_values_and_scaling_clamps():
     assert words == [[0xFFFF, 0xFFFE]] and RegisterMap((0,), "int32", "little").pack([-2]) == [[0xFFFE, 0xFFFF]]
 
 
+@pytest.mark.parametrize("c0, c1, p0, p1", [(0, 10000, 0.0, 1e6), (30000, -2000, -1e5, 9e5), (3, 7, 123.4, 567.8)])
+def test_scaling_rounds_half_to_even_and_clamps_like_the_formula(c0, c1, p0, p1):
+    m = RegisterMap(tuple(range(64)), "int16", "big", c0, c1, p0, p1)
+    rng = np.random.default_rng(7)
+    halves = p0 + (np.arange(-3, 29) + 0.5) * (p1 - p0) / (c1 - c0)  # values exactly between two counts
+    p = np.concatenate([halves, rng.uniform(-2e6, 3e6, 32)])
+    expected = np.clip(np.rint(c0 + (p - p0) * (c1 - c0) / (p1 - p0)), min(c0, c1), max(c0, c1))
+    assert m.to_counts(p) == expected.astype(int).tolist()
+    counts = rng.integers(-32768, 32767, 64, endpoint=True).tolist()
+    np.testing.assert_array_equal(m.to_pa(counts), p0 + (np.array(counts, float) - c0) * (p1 - p0) / (c1 - c0))
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"addresses": (0, 1), "format": "int32"}, "overlap"),
     ({"addresses": (0,), "counts_max": 70000}, "counts_max"),
@@ -268,6 +280,27 @@ def test_an_answer_later_than_the_timeout_is_a_timeout_fault(peer):
         backend.read()
     assert info.value.kind == "timeout"
     peer.stall_s = 0.0
+
+
+def test_a_modbus_exception_is_a_device_fault_naming_its_code():
+    peer = ModbusRegulatorPeer(N, lag_s=0.01)
+    try:
+        backend = open_backend(peer)
+        backend.apply(CMD)
+        backend.read()
+        peer.exception = 4
+        with pytest.raises(BackendFault, match=r"exception 4 \(server device failure\)") as info:
+            backend.apply(CMD)
+        assert info.value.kind == "device"
+        cfg = peer.valves_config()
+        cfg["modbus"]["setpoint"] = {**cfg["modbus"]["setpoint"], "address": 254}  # past the coupler's registers
+        peer.exception = 0
+        backend = backend_module("modbus").BACKEND(N, **read_valves(cfg, N).options)
+        with pytest.raises(BackendFault, match=r"exception 2 \(illegal data address\)") as info:
+            backend.apply(CMD)
+        assert info.value.kind == "device"
+    finally:
+        peer.stop()
 
 
 def test_a_garbled_answer_is_a_frame_fault_and_a_garbled_request_is_never_applied():
