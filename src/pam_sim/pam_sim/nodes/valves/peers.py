@@ -41,6 +41,9 @@ MODBUS_MAP: Final[dict[str, Any]] = {
 }
 """The simulated coupler's registers: setpoints from 0, feedback (input registers) from 100,
 100 Pa per count; register 200 is its fieldbus watchdog [ms] (0 = off)."""
+_PA_PER_COUNT: Final[float] = ((MODBUS_MAP["setpoint"]["pa_max"] - MODBUS_MAP["setpoint"]["pa_min"])
+                               / (MODBUS_MAP["setpoint"]["counts_max"] - MODBUS_MAP["setpoint"]["counts_min"]))
+"""Scale of the coupler's setpoint and feedback registers [Pa/count], from :data:`MODBUS_MAP`."""
 _BANK_SIZE: Final[int] = 256
 """Registers of the simulated coupler (addresses 0..255)."""
 
@@ -147,12 +150,10 @@ class ModbusRegulatorPeer:
         """Delay of every answer [s] (> the driver's timeout_s = a timeout fault)."""
         self.exception = 0
         """Answer every request with this Modbus exception code (0 = serve normally)."""
-        self.requests = 0
         self._server = ModbusServer(self, port, stall_s=lambda: self.stall_s)
         self.port = self._server.port
 
     def _access(self, address: int, count: int) -> None:
-        self.requests += 1
         if self.exception:
             raise ModbusError(self.exception)
         if address + count > _BANK_SIZE:
@@ -163,7 +164,7 @@ class ModbusRegulatorPeer:
         self._access(address, count)
         fb = MODBUS_MAP["feedback"]["address"]
         if address < fb + self.channels and address + count > fb:
-            self.registers[fb:fb + self.channels] = [min(max(round(p / 100.0), 0), 0xFFFF)
+            self.registers[fb:fb + self.channels] = [min(max(round(p / _PA_PER_COUNT), 0), 0xFFFF)
                                                      for p in self.bank.measure().tolist()]
         return self.registers[address:address + count]
 
@@ -175,7 +176,7 @@ class ModbusRegulatorPeer:
         if address == wd:
             self.bank.watchdog_s = values[0] / 1000.0
         elif sp <= address < sp + self.channels:
-            self.bank.write(np.array(self.registers[sp:sp + self.channels], dtype=float) * 100.0)
+            self.bank.write(np.array(self.registers[sp:sp + self.channels], dtype=float) * _PA_PER_COUNT)
 
     def valves_config(self, timeout_s: float = 0.05) -> dict[str, Any]:
         """Return the ``valves`` section that drives this peer."""
