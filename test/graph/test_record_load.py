@@ -106,16 +106,21 @@ def _spin_until(ros_node, sub, predicate, timeout):
         executor.shutdown()
 
 
-def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node):  # noqa: F811 - imported pytest fixture
+def _record_lockstep(node, bag, duration_s, hogs, hold):  # noqa: F811 - node: the imported pytest fixture
+    """Record a ``duration_s`` lockstep paper run beside ``hogs`` busy loops, the recorder stopped a while.
+
+    The recorder is SIGSTOPped from lockstep step STALL_AFTER_STATES (as heard by a listener) until
+    ``hold(newest, stalled_from)`` is true or for STALL_LIMIT_S. Returns (the 1 kHz steps of the states
+    in the bag, the simulator's last step).
+    """
     from pam_sim.graph.bringup import node_commands, node_environment, stop_all
 
-    bag = tmp_path / "bag"
     # A long watchdog keeps the loaded simulator in lockstep (one published state per step);
     # a trip would make it self-pace and skip publishing the states of caught-up periods.
-    nodes = {n.name: n.argv for n in node_commands(PAPER, "lockstep", DURATION_S,
+    nodes = {n.name: n.argv for n in node_commands(PAPER, "lockstep", duration_s,
                                                    {"sim_node": {"watchdog_timeout_s": WATCHDOG_S}})}
     env = node_environment()
-    hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(HOGS)]
+    busy = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(hogs)]
     procs: dict[str, subprocess.Popen] = {}
     rec_err: list[str] = []
     try:
@@ -138,8 +143,7 @@ def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node)
         rec.send_signal(signal.SIGSTOP)  # a subscriber that falls behind (page fault, GC, scheduling)
         try:
             stalled_from, resume_at = newest[0], time.monotonic() + STALL_LIMIT_S
-            _spin_until(node, sub, lambda: newest[0] >= stalled_from + STALL_STATES or time.monotonic() > resume_at,
-                        WAIT_S)
+            _spin_until(node, sub, lambda: hold(newest[0], stalled_from) or time.monotonic() > resume_at, WAIT_S)
             print(f"recorder stopped while the listener heard states {stalled_from}-{newest[0]}")
         finally:
             rec.send_signal(signal.SIGCONT)
@@ -150,7 +154,7 @@ def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node)
         assert rec.returncode == 0, "".join(rec_err)
     finally:
         stop_all(procs)
-        for p in hogs:
+        for p in busy:
             p.kill()
             p.wait()
     steps = [int(m.group(1)) for m in re.finditer(r"after (\d+) steps", sim_out)]
@@ -159,12 +163,43 @@ def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node)
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic == "/" + topics.JOINT_STATES]
         stamps = [ts.deserialize_cdr(raw, c.msgtype).header.stamp for c, _, raw in reader.messages(conns)]
-    k = set(np.rint([(s.sec + 1e-9 * s.nanosec) * 1000.0 for s in stamps]).astype(int).tolist())  # 1 kHz steps
-    published = set(range(steps[-1] + 1))
+    return set(np.rint([(s.sec + 1e-9 * s.nanosec) * 1000.0 for s in stamps]).astype(int).tolist()), steps[-1]
+
+
+def _assert_every_state(k, last):
+    published = set(range(last + 1))
     missing = sorted(published - k)
     assert not missing, f"{len(missing)} of {len(published)} published states missing from the bag, first {missing[:5]}"
     assert k == published
 
+
+def test_recorded_states_equal_the_published_ones_under_cpu_load(tmp_path, node):  # noqa: F811 - imported pytest fixture
+    _assert_every_state(*_record_lockstep(node, tmp_path / "bag", DURATION_S, HOGS,
+                                          lambda newest, since: newest >= since + STALL_STATES))
+
+
+TAIL_S = 1.0
+"""Simulated run [s] of the tail test: 1,001 states, the last 700 sent while the recorder is stopped (more
+than the transport holds for it)."""
+HOLD_S = 0.5
+"""The recorder stays stopped this long [s] after the listener heard the run's last state."""
+
+
+def test_a_recorder_stopped_as_the_run_ends_still_gets_its_last_states(tmp_path, node):  # noqa: F811 - imported pytest fixture
+    """The fault: the recorder is stopped through the end of a run and HOLD_S past it.
+
+    What the transport held for it arrives on resume, the rest only from the simulator's history, so
+    the simulator must outlive the run until its readers acknowledged it (``runtime.loop``).
+    """
+    last = round(TAIL_S * 1000.0)
+    ended = [None]
+
+    def hold(newest, _since):
+        if newest >= last and ended[0] is None:
+            ended[0] = time.monotonic()
+        return ended[0] is not None and time.monotonic() >= ended[0] + HOLD_S
+
+    _assert_every_state(*_record_lockstep(node, tmp_path / "bag", TAIL_S, 0, hold))
 
 
 # ------------------------------------------------------------ a stall longer than the transport holds

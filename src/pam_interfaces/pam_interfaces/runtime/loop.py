@@ -53,7 +53,13 @@ EXIT_INVALID: Final[int] = 2
 """Invalid parameter or configuration at start (same code as ``pam-arm``'s invalid config)."""
 
 _SLEEP_POLL_S: Final[float] = 0.1
-_LINGER_S: Final[float] = 0.2
+_LINGER_S: Final[float] = 3.0
+"""A node that finished serves its readers up to this long [s] until every one acknowledged its
+publishers' samples: a recorder that fell behind is repaired from the writers' history, which goes
+with the process (``test_record_load``). A reader that died without leaving keeps it that long."""
+_LINGER_MIN_S: Final[float] = 0.2
+"""... and at least this long [s], for the best-effort samples (``/clock``), which nothing acknowledges."""
+_ACK_POLL_S: Final[float] = 0.02
 
 
 def steady_clock() -> float:
@@ -65,6 +71,21 @@ def steady_clock() -> float:
         ``time.monotonic()`` [s]; only differences are meaningful.
     """
     return time.monotonic()
+
+
+def _linger(node: Any, loop: StepLoop, stop: StopFlag) -> None:
+    """Serve a finished node until its samples are acknowledged, a signal, or ``_LINGER_S`` (at least 0.2 s)."""
+    import rclpy
+    from rclpy.duration import Duration
+
+    now = Duration(nanoseconds=0)
+    pending = list(node.publishers)
+    start = time.monotonic()
+    while rclpy.ok() and stop.signal is None and time.monotonic() - start < _LINGER_S:
+        pending = [pub for pub in pending if not pub.wait_for_all_acked(now)]
+        if not pending and time.monotonic() - start >= _LINGER_MIN_S:
+            return
+        loop.turn(_ACK_POLL_S)
 
 
 class ManagedNode(Protocol):
@@ -178,10 +199,8 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
                     # time source on a /clock message with negative seconds): one bad message
                     # must not kill the node; its timers (watchdog) keep running
                     dropped(exc)
-            if node.finished:  # let the last messages reach their readers
-                end = time.monotonic() + _LINGER_S
-                while rclpy.ok() and time.monotonic() < end and stop.signal is None:
-                    loop.turn(_LINGER_S / 4)
+            if node.finished:
+                _linger(node, loop, stop)
         except (KeyboardInterrupt, ExternalShutdownException):
             return EXIT_OK
         return int(node.exit_code) if node.finished else EXIT_OK
