@@ -6,10 +6,10 @@ cimport cython
 cdef class Muscles:
     cdef readonly int n
     cdef int model
-    cdef double[::1] c, spool, diag, pairs, gw, th, om2, cor, kept_terms, kept_dynamics
+    cdef double[::1] c, spool, diag, pairs, gw, th, om2, cor, work, kept_terms, kept_dynamics
     cdef bint terms_kept, dynamics_kept
 
     cdef int terms(self, double[::1] q, double[::1] gains, double[::1] offsets) except -1
-    cdef double elastic(self, int b, double lam, double ro_sq, double ri_sq, double phi, double gain) noexcept
+    cdef double elastic(self, int b, double lam, double ro_sq, double ri_sq, double phi, double gain, double rho) noexcept
     cdef int dynamics(self, double[::1] q, double[::1] qd, int at, double[::1] mass, double[::1] bias) noexcept
 

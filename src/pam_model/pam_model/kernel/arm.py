@@ -51,6 +51,7 @@ class Muscles:
         self.pairs = vector([v for r in range(n) for k in range(r + 1, n) for v in (r, k, w[r * n + k], w[k * n + r])])
         self.gw = vector(gw)
         self.th, self.om2, self.cor = zeros(n), zeros(n), zeros(n)
+        self.work = zeros(8 * n)  # λ, R_o², R_i², φ per muscle between the passes of terms()
         self.kept_terms = zeros(5 * n)  # q, Γ, E_p of the last terms()
         self.kept_dynamics = zeros(n * n + 3 * n)  # q, q̇, M, C q̇ + G of the last dynamics()
         self.terms_kept = self.dynamics_kept = False
@@ -60,7 +61,11 @@ class Muscles:
     def terms(self, q: cython.double[::1], gains: cython.double[::1], offsets: cython.double[::1]) -> cython.int:
         """Write (Γ [m²], E_p [N]) of every muscle at joint angles q [rad] into ``gains``, ``offsets``.
 
-        Term for term as pam_model.geometry.deformed.
+        Term for term as pam_model.geometry.deformed, in three passes over the muscles: the geometry of each
+        (its divisions independent of the other muscles'), the logarithms, the elastic forces; ``offsets`` holds
+        R_o²/R_i², then its logarithm, on the way. Each value takes the operations of one muscle at a time
+        (the same bits); only the order between muscles differs, which lets their division and libm latencies
+        overlap.
         """
         m: cython.int
         b: cython.int
@@ -80,9 +85,20 @@ class Muscles:
             tpn_sq: cython.double = self.c[b + 6]
             ell = lam * length
             ro_sq = (self.c[b + 4] * (1.0 - lam * lam) + self.c[b + 5]) / tpn_sq
-            gain = PI * ro_sq - two_pi * ell * ell / tpn_sq
-            gains[m] = gain
-            offsets[m] = self.elastic(b, lam, ro_sq, ro_sq - self.c[b + 10] / lam, ro_sq - self.c[b + 7] / lam, gain)
+            gains[m] = PI * ro_sq - two_pi * ell * ell / tpn_sq
+            ri_sq = ro_sq - self.c[b + 10] / lam
+            self.work[4 * m], self.work[4 * m + 1], self.work[4 * m + 2] = lam, ro_sq, ri_sq
+            self.work[4 * m + 3] = ro_sq - self.c[b + 7] / lam
+            offsets[m] = ro_sq / ri_sq
+        if self.model == 0:  # neo-Hookean rubber (gaylord: none)
+            for m in range(2 * n):
+                offsets[m] = log(offsets[m])
+            for m in range(2 * n):
+                offsets[m] = self.elastic(m * _WIDTH, self.work[4 * m], self.work[4 * m + 1], self.work[4 * m + 2],
+                                          self.work[4 * m + 3], gains[m], 0.5 * offsets[m])
+        else:
+            for m in range(2 * n):
+                offsets[m] = 0.0
         for m in range(n):
             self.kept_terms[m] = q[m]
         for m in range(2 * n):
@@ -93,13 +109,13 @@ class Muscles:
     @cython.cfunc
     @cython.exceptval(check=False)
     def elastic(self, b: cython.int, lam: cython.double, ro_sq: cython.double, ri_sq: cython.double,
-                phi: cython.double, gain: cython.double) -> cython.double:
-        """E_p [N] of the muscle whose constants start at ``b`` (pam_model.force_models, term for term)."""
-        if self.model == 1:  # gaylord: no rubber
-            return 0.0
+                phi: cython.double, gain: cython.double, rho: cython.double) -> cython.double:
+        """E_p [N] of the muscle whose constants start at ``b`` (pam_model.force_models, term for term).
+
+        At stretch ``lam``, R_o², R_i² [m²], φ, Γ [m²] and ρ = ½ ln(R_o²/R_i²) (:meth:`terms`).
+        """
         half_log_psi: cython.double = self.c[b + 11]
         pi_mu: cython.double = self.c[b + 12]
-        rho = 0.5 * log(ro_sq / ri_sq)
         contact = (self.c[b + 13] / lam) * (half_log_psi - rho + 0.5 * phi * (1.0 / ri_sq - 1.0 / ro_sq))
         wall: cython.double = self.c[b + 10]
         axial = (pi_mu * phi / lam) * (rho - half_log_psi) + pi_mu * (lam * lam - 1.0 / lam) * wall / lam
