@@ -131,24 +131,32 @@ def _metric_shapes(n: int) -> dict[str, tuple[int, ...]]:
 def _run_chunk(base: Scenario, draws: Draws) -> BatchResult:
     """Simulate the runs of ``draws``.
 
-    One whole run at a time in the compiled kernel (:func:`_kernel_runs`), else (or for a run the kernel
-    declines) all together through numpy (:func:`_numpy_chunk`).
+    One whole run at a time in the compiled kernel (:func:`_kernel_run`, each run's figures a row of one
+    table), else (or for a run the kernel declines) all together through numpy (:func:`_numpy_chunk`).
     """
     if not native.kernel.COMPILED:
         return _numpy_chunk(base, draws)
     start = time.perf_counter()
-    parts = [_kernel_runs(base, draws, row) or _numpy_chunk(base, draws.take(slice(row, row + 1)))
-             for row in range(len(draws))]
+    n = draws.dof
+    table = np.empty((len(draws), native.kernel.summary_width(n) + 3 * n + 2))
+    parts, first = [], 0  # rows first.. run in the kernel and not yet in parts
+    for row in range(len(draws)):
+        if not _kernel_run(base, draws, row, table[row]):
+            parts += [_kernel_rows(draws, table, first, row, n)] if row > first else []
+            parts.append(_numpy_chunk(base, draws.take(slice(row, row + 1))))
+            first = row + 1
+    parts += [_kernel_rows(draws, table, first, len(draws), n)] if first < len(draws) else []
     result = BatchResult.concatenate(parts)
     result.meta["wall_s"] = time.perf_counter() - start
     return result
 
 
-def _kernel_runs(base: Scenario, draws: Draws, row: int) -> Optional[BatchResult]:
-    """Run ``row`` of ``draws`` as one kernel call, or None where the kernel does not apply.
+def _kernel_run(base: Scenario, draws: Draws, row: int, out: np.ndarray) -> bool:
+    """Run ``row`` of ``draws`` as one kernel call into ``out``, or return False where the kernel does not apply.
 
-    Through :func:`pam_sim.simulate.kernel_record`, its figures by :func:`pam_model.kernel.summarise`,
-    retired as :func:`_simulate_chunk` does.
+    ``out``: the run's figures (:func:`pam_model.kernel.summarise`), final q, q̇, γ, failed (1.0 or 0.0)
+    and failure time [s] (:func:`_kernel_rows` reads them); through :func:`pam_sim.simulate.kernel_record`,
+    retired as :func:`_simulate_chunk` does (figures NaN, ISE +inf).
     """
     sc = draws.scenario(base, row)
     plant, controller = sc.build_plant(), sc.build_controller()
@@ -158,35 +166,51 @@ def _kernel_runs(base: Scenario, draws: Draws, row: int) -> Optional[BatchResult
     ran = kernel_record(plant, controller, base.reference, x0, settings, base.control.limits, base.control.split,
                         plant.manipulator.joint_window(STRETCH_MARGIN), sensors=base.sensors)
     if ran is None:
-        return None
+        return False
     plant_k, record = ran
     done, n, nx = len(record), plant.n, x0.size
-    failed = done < settings.samples + 1
-    if failed and done == 0:
-        return None  # retired at its initial state: the numpy chunk reports it
-    if failed:
-        metrics = {k: np.full((1,) + shape, np.nan) for k, shape in _metric_shapes(n).items()}
-        metrics["ise_deg2s"][...] = np.inf
-    else:
-        metrics = _figures(native.kernel, plant_k, record, settings.period, n)
-        last = record[-1]
-        metrics.update(final_q=last[None, :n].copy(), final_qd=last[None, n:2 * n].copy(),
-                       final_gamma=last[None, nx + 7 * n:nx + 8 * n].copy())
-    metrics.update(failed=np.array([failed]), failed_at_s=np.array([done * settings.period if failed else np.nan]))
-    return BatchResult(draws.index[row:row + 1].copy(), metrics, {"wall_s": 0.0})
+    if done == 0:
+        return False  # retired at its initial state: the numpy chunk reports it
+    width = native.kernel.summary_width(n)
+    if done < settings.samples + 1:
+        out[:] = np.nan
+        out[:n] = np.inf  # ise_deg2s, the first figure
+        out[-2:] = 1.0, done * settings.period
+        return True
+    native.kernel.summarise(plant_k, record, settings.period, out[:width])
+    last = record[-1]
+    out[width:width + 2 * n] = last[:2 * n]
+    out[width + 2 * n:width + 3 * n] = last[nx + 7 * n:nx + 8 * n]
+    out[-2:] = 0.0, np.nan
+    return True
+
+
+def _kernel_rows(draws: Draws, table: np.ndarray, lo: int, hi: int, n: int) -> BatchResult:
+    """Return the result of rows lo..hi − 1 of ``draws`` from their rows of ``table`` (:func:`_kernel_run`)."""
+    width = native.kernel.summary_width(n)
+    metrics = _split_figures(native.kernel.FIGURES, table[lo:hi, :width], n)
+    finals = table[lo:hi, width:width + 3 * n].reshape(hi - lo, 3, n)
+    metrics.update(final_q=finals[:, 0].copy(), final_qd=finals[:, 1].copy(), final_gamma=finals[:, 2].copy(),
+                   failed=table[lo:hi, -2] != 0.0, failed_at_s=table[lo:hi, -1].copy())
+    return BatchResult(draws.index[lo:hi].copy(), metrics, {"wall_s": 0.0})
+
+
+def _split_figures(figures: tuple, values: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    """Return the metrics (run axis first) of rows of :func:`pam_model.kernel.summarise` ``values`` (``figures``)."""
+    out, at = {}, 0
+    for name, size in figures:
+        shape = {0: (), 1: (n,), 2: (n, 2)}[size]
+        count = int(np.prod(shape))
+        out[name] = values[:, at:at + count].reshape((len(values),) + shape).copy()
+        at += count
+    return out
 
 
 def _figures(module: ModuleType, plant: object, record: np.ndarray, period: float, n: int) -> dict[str, np.ndarray]:
     """Return the metrics of one whole run (run axis of 1) from its ``module.run`` record (``module.summarise``)."""
-    values = np.empty(module.summary_width(n))
-    module.summarise(plant, record, period, values)
-    out, at = {}, 0
-    for name, size in module.FIGURES:
-        shape = {0: (), 1: (n,), 2: (n, 2)}[size]
-        count = int(np.prod(shape))
-        out[name] = values[at:at + count].reshape((1,) + shape)
-        at += count
-    return out
+    values = np.empty((1, module.summary_width(n)))
+    module.summarise(plant, record, period, values[0])
+    return _split_figures(module.FIGURES, values, n)
 
 
 def _numpy_chunk(base: Scenario, draws: Draws) -> BatchResult:
