@@ -192,7 +192,8 @@ class Split:
         P_R, P_L into out[2j], out[2j + 1], the saturation sign of the shortfall into out[4n + j].
         """
         a: cython.int = 2 * j
-        p_min, p_max, n = self.lo, self.hi, law.n
+        n: cython.int = law.n
+        p_min, p_max = self.lo, self.hi
         e_r, e_l = law.offsets[a], law.offsets[a + 1]
         s_r, s_l = law.p0[a] + dp, law.p0[a + 1] - dp
         g_r, g_l = -law.gains[a], -law.gains[a + 1]

@@ -14,6 +14,7 @@ cdef class Plant:
     cdef double[::1] qs, gains, offsets, press, force, model, mass, bias, rhs, dist, k1, k2, k3, k4, y
 
     cdef int pressures(self, double[::1] x, double[::1] command, double[::1] out) noexcept
+    cdef double valve(self, double state, double command) noexcept
     cdef int model_forces(self, double[::1] pressures, double[::1] out) noexcept
     cdef int model_loads(self, double[::1] x, double[::1] command) except -1
     cdef int forces(self, double[::1] pressures, double[::1] forces, double[::1] tau) noexcept

@@ -63,8 +63,17 @@ class Plant:
         m: cython.int
         n: cython.int = self.n
         for m in range(2 * n):
-            out[m] = clip(x[2 * n + m] if self.lag > 0.0 else command[m], self.p_lo, self.p_hi)
+            out[m] = self.valve(x[2 * n + m] if self.lag > 0.0 else 0.0, command[m])
         return 0
+
+    @cython.cfunc
+    @cython.exceptval(check=False)
+    def valve(self, state: cython.double, command: cython.double) -> cython.double:
+        """Return the gauge pressure [Pa] acting in one muscle (:meth:`pressures`, per muscle, on floats).
+
+        Its lag ``state`` (read only with a lag), else its held ``command``, limited to what the valves hold.
+        """
+        return clip(state if self.lag > 0.0 else command, self.p_lo, self.p_hi)
 
     @cython.cfunc
     @cython.exceptval(check=False)

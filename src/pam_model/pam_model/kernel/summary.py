@@ -96,7 +96,7 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
     """Write the :data:`FIGURES` of the samples of a :func:`~pam_model.kernel.run` record (one row each) into ``out``.
 
     Sample i (row i) at t = i·dt [s]; the applied pressures [Pa] and forces [N] are the plant's at each row's state
-    under its command (:meth:`Plant.pressures`; the row's model forces, which :func:`~pam_model.kernel.run` records,
+    under its command (:meth:`Plant.valve`; the row's model forces, which :func:`~pam_model.kernel.run` records,
     floored at the slack limit as :meth:`Plant.forces` floors them).
     ISE [deg²·s], ∫|ΔP| dt [Pa·s], ∫ΔP² dt [Pa²·s] and the times below zero [s] are trapezoid and left
     Riemann sums as np.diff(t) weights them.
@@ -116,6 +116,7 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
     prev: cython.double[::1] = zeros(7 * n)  # those of the last sample (3n), its below-zero flags (2 × 2n)
     clipped: cython.double[::1] = zeros(samples)  # h·[any clipped] per interval, summed pairwise as numpy
     was_clipped: cython.double = 0.0
+    any_clipped: cython.bint
     h: cython.double = 0.0
     t_prev: cython.double = 0.0
     for i in range(samples):
@@ -127,7 +128,7 @@ def summarise(plant: Plant, record: cython.double[:, ::1], dt: cython.double, ou
             command[m] = record[i, nx + 8 * n + m]
             model[m] = record[i, nx + 15 * n + m]
             force[m] = plant.f_lo if model[m] < plant.f_lo else model[m]
-        plant.pressures(x, command, press)
+            press[m] = plant.valve(x[2 * n + m] if nx > 2 * n else 0.0, command[m])
         for j in range(n):
             e = record[i, nx + 4 * n + j] * _DEGREES
             dp = record[i, nx + 3 * n + j]
