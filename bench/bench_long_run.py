@@ -25,6 +25,8 @@ import time
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+BENCH_TIMEOUT_S = 2400
+"""What ``bench/run_all.py`` allows this script [s]: the lockstep run took 657-1,730 s on a loaded machine."""
 try:
     import pam_sim  # noqa: F401
 except ImportError:  # run from a checkout without installing
