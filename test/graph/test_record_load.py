@@ -189,7 +189,9 @@ def test_a_recorder_stopped_as_the_run_ends_still_gets_its_last_states(tmp_path,
     """The fault: the recorder is stopped through the end of a run and HOLD_S past it.
 
     What the transport held for it arrives on resume, the rest only from the simulator's history, so
-    the simulator must outlive the run until its readers acknowledged it (``runtime.loop``).
+    the simulator must outlive the run until its readers acknowledged it (``runtime.loop``). Checked
+    in a scratch copy with the former fixed 0.2 s after the run (load 5): 697 of 1,001 states were
+    missing and the test failed, 3 of 3 times; with the fix it passed 3 of 3.
     """
     last = round(TAIL_S * 1000.0)
     ended = [None]
