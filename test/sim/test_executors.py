@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -142,8 +143,14 @@ def test_worker_killed_mid_study_loses_and_duplicates_nothing(study, dask_execut
     assert killed, "a worker was busy when the first chunk finished"
     assert calls == list(range(1, len(draws) + 1))  # each chunk counted once, none missing
     assert_same_result(reference, result)
-    client.wait_for_workers(2, timeout=BOUND_S)  # the nanny restarts it; the cluster stays whole
-    assert killed[0] not in client.run(os.getpid).values()
+    # the nanny restarts it; the cluster stays whole. The scheduler may still list the killed worker for a while
+    # (wait_for_workers(2) then returns at once, and a run on it fails): wait until two live workers answer.
+    deadline = time.monotonic() + BOUND_S
+    while len(live := set(client.run(os.getpid, on_error="ignore").values())) < 2:
+        assert time.monotonic() < deadline, f"the cluster has {len(live)} live worker(s) {BOUND_S} s after the kill"
+        client.wait_for_workers(2, timeout=BOUND_S)
+        time.sleep(0.05)  # poll interval of the bounded wait
+    assert killed[0] not in live and len(live) == 2
 
 
 @pytest.mark.slow
@@ -207,10 +214,12 @@ def test_default_path_does_not_import_dask(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_cancels_the_study_and_stops_the_cluster(tmp_path):
-    # a study of several seconds' work for its one worker (chunks of 50 runs, well under a second each), so that it
-    # is still running when the SIGINT comes; it is cancelled, so its length costs nothing
+    # The condition for the SIGINT is the cluster's "dask:" line: the study starts right after it, and it is minutes
+    # of work for its one worker (MAX_CHUNK-run chunks of 3 s runs, more than BOUND_S in all), so it cannot have
+    # ended before the signal whatever the machine's load or the kernel's speed. It is cancelled, so its length
+    # costs nothing.
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pam_sim.cli", "robustness", "--runs", "400", "--duration", "3", "--no-plots",
+        [sys.executable, "-m", "pam_sim.cli", "robustness", "--runs", "100000", "--duration", "3", "--no-plots",
          "--out", str(tmp_path), "--dask", "local:1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
