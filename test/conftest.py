@@ -72,7 +72,9 @@ def pytest_addoption(parser):
 
 
 def pytest_configure(config):
-    if not config.getoption("--require-ros", default=False):
+    # a pytest-xdist worker skips the check: its controller made it before starting the workers (importing the
+    # extras costs a worker about 1.5 s, yourdfpy's trimesh most of it)
+    if not config.getoption("--require-ros", default=False) or hasattr(config, "workerinput"):
         return
     broken = []
     for name in ROS_MODULES + EXTRA_MODULES:
@@ -105,19 +107,29 @@ def _uses_dds(item):
     return _NAMES_RCLPY[path]
 
 
+def _shares_a_module_fixture(item):
+    """Whether ``item`` uses a module- or class-scoped fixture (computed once per process that runs the module)."""
+    info = getattr(item, "_fixtureinfo", None)
+    return info is not None and any(defs[-1].scope in ("module", "class") for defs in info.name2fixturedefs.values())
+
+
 def pytest_collection_modifyitems(config, items):
     """Every test under test/graph starts ROS processes.
 
     Mark it ``graph``, so that ``pytest -m 'not graph'`` runs the in-process
     suite alone. Under pytest-xdist (``-n 2 --dist loadgroup``) the tests that may open a DDS
     participant share one worker (:data:`ROS_GROUP`): every worker has the same ROS_DOMAIN_ID,
-    and two processes' nodes in one domain would see each other.
+    and two processes' nodes in one domain would see each other. The other tests of a module with a
+    module-scoped fixture (an offline run, a LocalCluster) share one worker too, so that the fixture is
+    computed once, not once per worker. One group per test: xdist joins several into a new name.
     """
     for item in items:
         if GRAPH_DIR in Path(str(item.path)).parents:
             item.add_marker(pytest.mark.graph)
         if _uses_dds(item):
             item.add_marker(pytest.mark.xdist_group(ROS_GROUP))
+        elif _shares_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(f"module {item.path.relative_to(REPO_ROOT)}"))
 
 
 @pytest.fixture(scope="session")

@@ -38,8 +38,9 @@ def test_a_broken_ros_install_skips_without_the_option(broken_std_msgs):
     assert result.returncode in (0, 5) and "1 skipped" in result.stdout, result.stdout + result.stderr
 
 
-def test_a_broken_ros_install_fails_under_require_ros(broken_std_msgs):
-    result = run_layout_tests(broken_std_msgs, "--require-ros")
+@pytest.mark.parametrize("workers", [[], ["-n", "2"]])  # under xdist the controller checks, before any worker
+def test_a_broken_ros_install_fails_under_require_ros(broken_std_msgs, workers):
+    result = run_layout_tests(broken_std_msgs, "--require-ros", *workers)
     assert result.returncode != 0, result.stdout + result.stderr
     assert "std_msgs is broken" in result.stderr and "--require-ros" in result.stderr, result.stderr
 
