@@ -55,27 +55,42 @@ def test_contact_is_perfectly_inelastic_and_the_identity_inside_the_stops():
     assert np.all(plant.energy(after) <= plant.energy(beyond))  # an inelastic impact only removes energy
 
 
-@pytest.mark.parametrize("batch", [False, True])  # the float path of one arm, the numpy path of a batch
-@pytest.mark.parametrize("mode", ["ideal", "physical"])
-@pytest.mark.parametrize("command", [[[8e5, 0.0], [8e5, 0.0]], [[0.0, 8e5], [0.0, 8e5]], [[0.0, 0.0], [0.0, 0.0]]])
-def test_an_arm_thrown_at_its_stops_hits_them_and_never_leaves_the_domain(mode, command, batch):
-    plant = Plant(MAN, [Actuators(mode)] * 2 if batch else Actuators(mode), mass_factor=[1.1, 1.1] if batch else 1.1)
+#: constant one-sided or vented commands (n, 2) [Pa] that throw the arm at its stops
+THROWS = [[[8e5, 0.0], [8e5, 0.0]], [[0.0, 8e5], [0.0, 8e5]], [[0.0, 0.0], [0.0, 0.0]]]
+
+
+def throw(plant, command):
+    """Start at 40 rad/s (without stops, out of the domain) and hold ``command`` (..., n, 2) for 2 s at 1 kHz.
+
+    Every step stays inside the stops and the muscles' stretch range, never moves outwards at a stop,
+    and each arm reaches a stop at least once.
+    """
     lo, hi = plant.stops
-    x = plant.initial_state(np.array([[0.2, 0.2]] * 2 if batch else [0.2, 0.2]), [40.0, -40.0], 0.0)
-    command = np.broadcast_to(np.array(command), x.shape[:-1] + (2, 2))  # 40 rad/s: without stops, out of the domain
+    x = plant.initial_state(np.broadcast_to([0.2, 0.2], command.shape[:-1]), [40.0, -40.0], 0.0)
     bank = MAN.muscles
-    contacts = 0
-    for k in range(2000):  # 2 s at 1 kHz under a constant, one-sided or vented command
+    contacts = np.zeros(x.shape[:-1], dtype=int)
+    for k in range(2000):
         x = hold(plant, x, command, k * PERIOD_S)
         q, qd, _ = plant.split(x)
         assert np.all((lo <= q) & (q <= hi)), (k, q)
         lam = MAN.stretches(q)
         assert np.all((lam > bank.stretch_min) & (lam < bank.stretch_max))
-        at = (q == lo) | (q == hi)
-        contacts += int(at.sum())
+        contacts += ((q == lo) | (q == hi)).sum(axis=-1)
         assert not np.any((q == hi) & (qd > 0.0)) and not np.any((q == lo) & (qd < 0.0))  # no velocity outwards
-    assert contacts >= 1, "the arm never reached a stop: the test does not exercise the contact"
+    assert np.all(contacts >= 1), "an arm never reached a stop: the test does not exercise the contact"
     assert np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("mode", ["ideal", "physical"])
+@pytest.mark.parametrize("command", THROWS)
+def test_an_arm_thrown_at_its_stops_hits_them_and_never_leaves_the_domain(mode, command):
+    throw(Plant(MAN, Actuators(mode), mass_factor=1.1), np.array(command))  # the float path of one arm
+
+
+@pytest.mark.parametrize("mode", ["ideal", "physical"])
+def test_a_batch_thrown_at_its_stops_hits_them_and_never_leaves_the_domain(mode):
+    # the numpy path of a batch, one arm per command: its cost is per step, nearly whatever the rows
+    throw(Plant(MAN, [Actuators(mode)] * len(THROWS), mass_factor=[1.1] * len(THROWS)), np.array(THROWS))
 
 
 def test_both_paths_of_the_hold_agree_across_a_contact():
