@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The per-step kernel (pam_model.kernel): which build runs and what it costs (never fails on timing).
 
-    python bench/bench_kernel.py [--paper] [--steps 5000]
+    python bench/bench_kernel.py [--no-paper] [--steps 5000]
 
 In one run, each figure beside its target and, where the machine may be loaded, as CPU time:
 
@@ -17,14 +17,16 @@ In one run, each figure beside its target and, where the machine may be loaded, 
   of the numpy API ``pam_controller.command.command`` (new arrays in and out);
 * ``kernel.import_ms``: what importing the kernel adds to a node's start (``-X importtime`` self
   time of ``pam_model.kernel`` with its modules and ``pam_model.native``; target ≤ 30 ms);
-* with ``--paper``: ``kernel.pam_arm_paper_wall`` of the whole Section 5 study
-  (``pam-arm paper --no-figures``, 10 s runs, default workers), also printed.
+* ``kernel.pam_arm_paper_wall`` of the whole Section 5 study (``pam-arm paper --no-figures``, 10 s
+  runs, default workers; target :data:`PAPER_TARGET_S`) and its CPU time, also printed;
+  ``--no-paper`` skips it.
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -43,6 +45,8 @@ from pam_sim.simulate import kernel_run  # noqa: E402
 RUN_TARGET_S = 0.040
 STEP_TARGET_US = 2.0
 IMPORT_TARGET_MS = 30.0
+PAPER_TARGET_S = 9.0
+"""The whole study's target [s]: 5x faster than the numpy float path's 44.8 s (its best, quiet)."""
 
 
 def bench(name: str, value: float, unit: str, note: str = "") -> None:
@@ -76,7 +80,7 @@ def import_ms() -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="controller periods timed")
-    parser.add_argument("--paper", action="store_true", help="also time the whole `pam-arm paper` study")
+    parser.add_argument("--no-paper", dest="paper", action="store_false", help="skip timing the `pam-arm paper` study")
     args = parser.parse_args(argv)
     print(f"kernel: {native.describe()}", flush=True)
     bench("kernel.compiled", float(native.kernel.COMPILED), "bool")
@@ -142,12 +146,16 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.paper:
         with tempfile.TemporaryDirectory() as out:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
             subprocess.run([sys.executable, "-m", "pam_sim.cli", "paper", "--no-figures", "--out", out],
                            check=True, stdout=subprocess.DEVNULL)
             seconds = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
         print(f"pam-arm paper (whole Section 5 study, no figures): {seconds:.2f} s wall", flush=True)
-        bench("kernel.pam_arm_paper_wall", seconds, "s")
+        bench("kernel.pam_arm_paper_wall", seconds, "s", f"target <= {PAPER_TARGET_S:g}")
+        bench("kernel.pam_arm_paper_cpu", after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime,
+              "s", "the study's processes")
     return 0
 
 
