@@ -18,6 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pam_interfaces import qos, topics
 from pam_interfaces.layout import pack_desired, pack_joint_state, pack_pressures
+from pam_interfaces.runtime.scheduling import policy_threads
 from pam_sim import cli
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -204,6 +205,8 @@ def test_signal_keeps_every_acknowledged_message(tmp_path, node, signum):
     for k in range(n):  # as fast as this process can publish: the recorder queues
         pub.publish(pack_joint_state(NAMES, [float(k), 0.0], None, None, 1e-3 * k))
     assert pub.wait_for_all_acked(Duration(seconds=20))
+    batch, threads = policy_threads(proc.pid, os.SCHED_BATCH)  # its DDS threads as well: it never preempts a node
+    assert batch == threads >= 3
     proc.send_signal(signum)
     rc, err = finish(proc)
     assert rc == 0, err

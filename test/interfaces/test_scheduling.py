@@ -1,4 +1,4 @@
-"""``realtime_priority``: SCHED_FIFO for every thread of a node's process, or a logged refusal.
+"""``realtime_priority``: SCHED_FIFO for every thread of a node's process, or a logged refusal; SCHED_BATCH.
 
 Each case runs in a child process, so the test session itself never changes its policy.
 """
@@ -77,3 +77,32 @@ def test_a_refusal_is_reported_and_leaves_the_process_at_normal_priority():
 def test_fifo_threads_counts_this_process_at_normal_priority():
     fifo, total = fifo_threads(os.getpid())
     assert fifo == 0 and total >= 1
+
+
+BATCH_CHILD = textwrap.dedent("""
+    import os, threading
+    from pam_interfaces.runtime.scheduling import policy_threads, request_batch
+    stop = threading.Event()
+    before = threading.Thread(target=stop.wait)
+    before.start()
+    os.nice(3)
+    outcome = request_batch()
+    after = threading.Thread(target=stop.wait)
+    after.start()
+    batch, total = policy_threads(os.getpid(), os.SCHED_BATCH)
+    stop.set()
+    print(outcome.granted, outcome.threads, batch, total, os.getpriority(os.PRIO_PROCESS, 0))
+    print(outcome.message)
+""")
+
+
+def test_request_batch_puts_every_thread_under_sched_batch_at_its_nice_value():
+    result = subprocess.run([sys.executable, "-c", BATCH_CHILD], capture_output=True, text=True, timeout=60,
+                            preexec_fn=unprivileged)  # no privilege needed
+    assert result.returncode == 0, result.stderr
+    counts, message = result.stdout.splitlines()
+    granted, switched, batch, total, nice = counts.split()
+    assert granted == "True" and int(switched) >= 2  # the main thread and the one started before
+    assert int(batch) == int(total) >= 3  # the one started after inherits it
+    assert int(nice) == 3  # the nice value (the CPU share) is kept
+    assert message == f"SCHED_BATCH on {switched} threads"

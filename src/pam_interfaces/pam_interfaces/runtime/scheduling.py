@@ -1,4 +1,4 @@
-"""Real-time scheduling of a node process: SCHED_FIFO for every thread (Linux).
+"""Scheduling of a process: SCHED_FIFO for a node, SCHED_BATCH for a recorder, every thread (Linux).
 
 A node started with ``realtime_priority`` > 0 asks for the POSIX ``SCHED_FIFO`` policy at
 that priority for every thread of its process (the executor's and the DDS threads; a
@@ -10,6 +10,10 @@ system a share. The request needs ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at
 priority (``ulimit -r``); a refusal leaves the process as it was and is reported, never
 raised: a node that cannot get the priority still runs, at normal priority.
 
+A process that must keep up on average but never be first to a core (``pam-arm record``) asks
+for ``SCHED_BATCH`` (:func:`request_batch`): the fair scheduler never lets a waking batch thread
+preempt the running one, yet gives it the CPU share of its nice value. No privilege is needed.
+
 No rclpy: :func:`pam_interfaces.runtime.loop.run_node` calls :func:`request_fifo` and logs the outcome.
 """
 
@@ -20,7 +24,7 @@ import os
 
 from pam_interfaces.params import MAX_PRIORITY
 
-__all__ = ["SchedulingOutcome", "fifo_threads", "request_fifo", "thread_ids"]
+__all__ = ["SchedulingOutcome", "fifo_threads", "policy_threads", "request_batch", "request_fifo", "thread_ids"]
 
 
 @dataclass(frozen=True)
@@ -86,14 +90,43 @@ def request_fifo(priority: int) -> SchedulingOutcome:
     return SchedulingOutcome(True, switched, f"realtime_priority {priority}: SCHED_FIFO on {switched} threads")
 
 
-def fifo_threads(pid: int) -> tuple[int, int]:
-    """``(threads under SCHED_FIFO, all threads)`` of process ``pid`` (for checks and tests)."""
-    fifo = total = 0
+def request_batch() -> SchedulingOutcome:
+    """Put every thread of this process under ``SCHED_BATCH``, each at its nice value.
+
+    A waking batch thread waits for a core to come free or for the running thread's slice to end
+    instead of preempting it (a control node's tick); its share of CPU time is that of its nice
+    value, so it keeps up as before beside busy neighbours. The rule is the waking thread's own
+    policy, so it holds whichever session (autogroup) the neighbours are in. Threads started later
+    inherit it. Never raises: where the policy is missing or refused the process stays as it was.
+    """
+    if not hasattr(os, "SCHED_BATCH") or not os.path.isdir("/proc/self/task"):
+        return SchedulingOutcome(False, 0, "SCHED_BATCH not available here (needs Linux); normal scheduling")
+    switched = 0
+    for tid in thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
+        except OSError as exc:  # a SCHED_FIFO thread without the right to leave it, a seccomp filter
+            return SchedulingOutcome(False, switched, f"SCHED_BATCH refused ({exc.strerror}) after {switched} "
+                                                      "threads; the others keep their scheduling")
+        switched += 1
+    return SchedulingOutcome(True, switched, f"SCHED_BATCH on {switched} threads")
+
+
+def policy_threads(pid: int, policy: int) -> tuple[int, int]:
+    """``(threads under scheduling ``policy``, all threads)`` of process ``pid`` (for checks and tests)."""
+    matching = total = 0
     for tid in thread_ids(pid):
         try:
-            policy = os.sched_getscheduler(tid)
+            current = os.sched_getscheduler(tid)
         except ProcessLookupError:
             continue
         total += 1
-        fifo += policy == os.SCHED_FIFO
-    return fifo, total
+        matching += current == policy
+    return matching, total
+
+
+def fifo_threads(pid: int) -> tuple[int, int]:
+    """``(threads under SCHED_FIFO, all threads)`` of process ``pid`` (for checks and tests)."""
+    return policy_threads(pid, os.SCHED_FIFO)

@@ -23,6 +23,10 @@ further behind than the publisher's history holds): the recorder warns at once, 
 topic (:class:`SequenceGaps`; a lower bound, since a loss after the last message that arrives
 leaves no gap) and ``pam-arm record`` exits with status 1 naming them.
 
+Scheduling: every thread of the process runs under ``SCHED_BATCH``
+(:func:`~pam_interfaces.runtime.scheduling.request_batch`), so a reader woken by a control message
+never preempts a control node; its CPU share is unchanged. See ``docs/recording.md``.
+
 Space: before the disk or the file-size limit (``RLIMIT_FSIZE``) runs out, the recorder stops,
 closes the bag (complete and readable, with what it holds) and exits with status 1 and a
 message saying so. See ``docs/recording.md``.
@@ -45,6 +49,7 @@ from pam_interfaces import qos as contract_qos
 from pam_interfaces import topics
 from pam_interfaces.qos import compatible, describe_offers
 from pam_interfaces.runtime.discovery import use_discovery_profile
+from pam_interfaces.runtime.scheduling import request_batch
 from pam_interfaces.runtime.step_loop import step_group
 from pam_interfaces.runtime.stop_signal import StopFlag
 from pam_interfaces.topics import suite_topic
@@ -391,6 +396,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"pam-arm record: --compression needs --storage mcap, got {args.storage}", file=sys.stderr)
         return 2
     stop = StopFlag()  # held until the summary is out: a second Ctrl-C never cuts it with a traceback
+    print(f"record: {request_batch().message}", file=sys.stderr, flush=True)  # before any DDS thread starts
     try:
         named = args.topics or ([] if args.regex and not args.all else DEFAULT_TOPICS)
         bag, stopped_by = record(named, args.output, args.storage, args.duration, progress=args.progress, stop=stop,
