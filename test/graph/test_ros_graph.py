@@ -373,10 +373,13 @@ def test_realtime_mode_tracks_with_bounded_error(graph, probe, fifo_permitted):
     assert probe.spin_until(lambda: commands, START_TIMEOUT_S), "no pressure command"
     for name in ("trajectory_node", "controller_node", "sim_node"):
         fifo, total = fifo_threads(graph.procs[name].pid)
-        if fifo_permitted:  # every thread of every node, DDS threads included
-            assert fifo == total > 1 and f"realtime_priority {PRIORITY}: SCHED_FIFO on" in graph.output(name), name
-        else:  # refused: logged, and the node runs on at normal priority
-            assert fifo == 0 and f"realtime_priority {PRIORITY} not granted" in graph.output(name), name
+        # granted: every thread of every node, DDS threads included; refused: logged, and the node runs
+        # on at normal priority. The log line crosses a pipe to this process's reader thread: waited for
+        # (beside a CPU hog it was not there yet when the threads were already under SCHED_FIFO)
+        line = (f"realtime_priority {PRIORITY}: SCHED_FIFO on" if fifo_permitted
+                else f"realtime_priority {PRIORITY} not granted")
+        assert (fifo == total > 1) if fifo_permitted else fifo == 0, name
+        assert probe.spin_until(lambda: line in graph.output(name), START_TIMEOUT_S), graph.output(name)
     t_control = probe.node.get_clock().now().nanoseconds * 1e-9  # ROS (system) time, like the stamps
     assert probe.spin_until(lambda: not graph.alive("sim_node"), 60.0)
     assert graph.procs["sim_node"].returncode == 0, graph.output("sim_node")
