@@ -207,7 +207,9 @@ def test_a_second_commander_beside_a_valve_driver_is_reported_error_and_refused(
     first.publish(pack_pressures((command + 1e4).reshape(2, 2)))  # refused
     probe.spin_for(0.5)
     assert applied(np.full(4, p0), t_error) and not applied(command + 1e4, t_error)
-    assert "commander conflict: 2 publishers on pressure_commands" in graph.output("valve_driver")
+    conflict = "commander conflict: 2 publishers on pressure_commands"  # the log line crosses a pipe: waited for
+    assert probe.spin_until(lambda: conflict in graph.output("valve_driver"), START_TIMEOUT_S), (
+        graph.output("valve_driver"))
     probe.node.destroy_publisher(second)
     assert graph.alive("valve_driver")
 

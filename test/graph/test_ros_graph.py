@@ -431,7 +431,7 @@ def test_estop_latches_and_a_dead_controller_leads_to_the_safe_state(graph, prob
     assert not results["k2"].successful and "k2" in results["k2"].reason
     assert results["c1"].successful
     assert not results["p0_pa"].successful  # read-only after start
-    assert "c1 = 25.0" in graph.output("controller_node")
+    assert probe.spin_until(lambda: "c1 = 25.0" in graph.output("controller_node"), START_TIMEOUT_S)  # via a pipe
 
     def vented(v):
         return np.all(v == 0.0)
@@ -580,7 +580,8 @@ def test_malformed_message_barrage_kills_no_node_and_no_pressure_leaves_its_limi
         return [int(kv.value) for _, a in diagnostics for st in a.status if st.name == "sim_node: command guard"
                 for kv in st.values if kv.key == "rejected"]
     assert probe.spin_until(lambda: any(n > 0 for n in sim_rejections()), START_TIMEOUT_S), sim_rejections()
-    assert "pressure command: pressure array" in graph.output("sim_node"), graph.output("sim_node")[-800:]
+    assert probe.spin_until(lambda: "pressure command: pressure array" in graph.output("sim_node"), START_TIMEOUT_S), (
+        graph.output("sim_node")[-800:])
     # the controller's state reader keeps only the newest sample (depth 1): a bad state that a good
     # one from the simulator replaced before a loaded controller took it is never seen, so a bad
     # state is sent until one is (bounded), and it must be refused with a warning, not used
