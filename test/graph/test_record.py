@@ -296,6 +296,9 @@ def test_unusable_output_paths_are_clear_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "cannot create bag" in err and "Not a directory" in err
     assert cli.main(["record", "-o", str(tmp_path / "b"), "--duration", "0"]) == 2
+    # the recorder gives its SCHED_BATCH back: run inside this process, it had left it to every test after
+    # (and to their child processes: the nodes of the graph tests, test_latency's child)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
 @pytest.mark.parametrize("numbers, publishers, lost", [

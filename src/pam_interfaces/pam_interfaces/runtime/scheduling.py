@@ -24,7 +24,8 @@ import os
 
 from pam_interfaces.params import MAX_PRIORITY
 
-__all__ = ["SchedulingOutcome", "fifo_threads", "policy_threads", "request_batch", "request_fifo", "thread_ids"]
+__all__ = ["SchedulingOutcome", "end_batch", "fifo_threads", "policy_threads", "request_batch", "request_fifo",
+           "thread_ids"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,8 @@ def request_batch() -> SchedulingOutcome:
     """
     if not hasattr(os, "SCHED_BATCH") or not os.path.isdir("/proc/self/task"):
         return SchedulingOutcome(False, 0, "SCHED_BATCH not available here (needs Linux); normal scheduling")
+    if os.sched_getscheduler(0) == os.SCHED_BATCH:  # started so (chrt -b): nothing to switch, nor to give back
+        return SchedulingOutcome(False, 0, "SCHED_BATCH already (as started)")
     switched = 0
     for tid in thread_ids():
         try:
@@ -112,6 +115,22 @@ def request_batch() -> SchedulingOutcome:
                                                       "threads; the others keep their scheduling")
         switched += 1
     return SchedulingOutcome(True, switched, f"SCHED_BATCH on {switched} threads")
+
+
+def end_batch() -> None:
+    """Put every thread of this process under ``SCHED_BATCH`` back under ``SCHED_OTHER``; never raises.
+
+    For a caller of :func:`request_batch` that lives on after its work (``pam-arm record`` run inside
+    another program, a test process): its later threads and child processes would inherit the policy.
+    """
+    if not hasattr(os, "SCHED_BATCH") or not os.path.isdir("/proc/self/task"):
+        return
+    for tid in thread_ids():
+        try:
+            if os.sched_getscheduler(tid) == os.SCHED_BATCH:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:  # the thread ended meanwhile, or a filter refuses: it keeps its policy
+            continue
 
 
 def policy_threads(pid: int, policy: int) -> tuple[int, int]:

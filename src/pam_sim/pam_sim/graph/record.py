@@ -49,7 +49,7 @@ from pam_interfaces import qos as contract_qos
 from pam_interfaces import topics
 from pam_interfaces.qos import compatible, describe_offers
 from pam_interfaces.runtime.discovery import use_discovery_profile
-from pam_interfaces.runtime.scheduling import request_batch
+from pam_interfaces.runtime.scheduling import end_batch, request_batch
 from pam_interfaces.runtime.step_loop import step_group
 from pam_interfaces.runtime.stop_signal import StopFlag
 from pam_interfaces.topics import suite_topic
@@ -396,7 +396,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"pam-arm record: --compression needs --storage mcap, got {args.storage}", file=sys.stderr)
         return 2
     stop = StopFlag()  # held until the summary is out: a second Ctrl-C never cuts it with a traceback
-    print(f"record: {request_batch().message}", file=sys.stderr, flush=True)  # before any DDS thread starts
+    # before any DDS thread starts; given back at the end, for a caller that lives on (its children inherit it)
+    batch = request_batch()
+    print(f"record: {batch.message}", file=sys.stderr, flush=True)
     try:
         named = args.topics or ([] if args.regex and not args.all else DEFAULT_TOPICS)
         bag, stopped_by = record(named, args.output, args.storage, args.duration, progress=args.progress, stop=stop,
@@ -407,6 +409,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"pam-arm record: error: {exc}", file=sys.stderr)
         return 1
     finally:
+        if batch.granted:
+            end_batch()
         stop.restore()
 
 
