@@ -10,7 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pam_model.config import load_valid_config, merged
 from pam_sim.cli import main
-from pam_sim.identify.arm_fit import differentiate, fit_arm
+from pam_sim.identify.arm_fit import ZeroPhaseFilter, differentiate, fit_arm
 from pam_sim.identify.estimate import NotIdentifiable
 from pam_sim.reference import reference_from_config
 from pam_sim.scenario import load_scenario, scenario_from_config
@@ -141,6 +141,23 @@ def test_fitting_fewer_samples_than_parameters_is_refused(config_dir):
     data = differentiate(np.arange(3000) * 1e-3, np.full((3000, 2), 0.2), np.full((3000, 2, 2), 3e5), "still")
     with pytest.raises(NotIdentifiable, match=r"cannot determine joints\[0\].pre_contraction_m"):
         fit_arm(cfg, data, least_force=0.0)
+
+
+@pytest.mark.parametrize("shape", [(200,), (200, 2), (40, 2, 2)])
+@pytest.mark.parametrize("order, cutoff_hz", [(4, 5.0), (3, 20.0)])
+def test_the_zero_phase_filter_is_scipys_sosfiltfilt(shape, order, cutoff_hz):
+    from scipy.signal import butter, sosfiltfilt
+
+    x = np.random.default_rng(len(shape) + order).normal(size=shape).cumsum(axis=0)
+    smooth = ZeroPhaseFilter.butter(order, cutoff_hz, 100.0)
+    expected = sosfiltfilt(butter(order, cutoff_hz, fs=100.0, output="sos"), x, axis=0)
+    np.testing.assert_allclose(smooth(x), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_the_zero_phase_filter_refuses_too_few_samples():
+    smooth = ZeroPhaseFilter.butter(4, 5.0, 100.0)
+    with pytest.raises(ValueError, match="too few for a zero-phase filter"):
+        smooth(np.zeros(smooth.pad))
 
 
 def test_multisine_reference_derivatives_and_fade_in():

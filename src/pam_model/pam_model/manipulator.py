@@ -43,6 +43,12 @@ class PamManipulator:
         bank = Muscle.stack([m for j in joints for m in (j.right, j.left)], (n, 2))
         object.__setattr__(self, "_bank", bank)
         object.__setattr__(self, "_spool", np.array([j.spool_radius for j in joints]))
+        object.__setattr__(self, "_sign", np.array([-1.0, 1.0]))
+        self._take_pre_contraction()
+
+    def _take_pre_contraction(self) -> None:
+        """Validate and keep ΔL0 in use: the ``pre_contraction`` field, else the joints' own."""
+        joints, n = self.joints, len(self.joints)
         own = np.array([j.pre_contraction for j in joints], dtype=float)
         pre = own if self.pre_contraction is None else np.asarray(self.pre_contraction, dtype=float)
         shortest = np.array([min(j.right.length, j.left.length) for j in joints])
@@ -50,7 +56,22 @@ class PamManipulator:
             raise ValueError(f"pre_contraction must be (..., {n}) values in [0, muscle length) m, "
                              f"got {self.pre_contraction!r}")
         object.__setattr__(self, "_pre", pre)
-        object.__setattr__(self, "_sign", np.array([-1.0, 1.0]))
+
+    def _sharing_muscles(self, arm: PlanarArm, pre_contraction: Optional[ArrayLike]) -> "PamManipulator":
+        """Return these muscles on ``arm`` with ``pre_contraction``, their bank reused.
+
+        Building a bank solves for every muscle's geometric limits, the costly part of a manipulator;
+        a fit or a batch that varies only the arm or ΔL0 builds it once.
+        """
+        if arm.dof != self.arm.dof:
+            raise ValueError(f"the arm has {arm.dof} joints but {self.arm.dof} joint actuators were given")
+        new = object.__new__(PamManipulator)
+        for name in ("joints", "_bank", "_spool", "_sign"):
+            object.__setattr__(new, name, self.__dict__[name])
+        object.__setattr__(new, "arm", arm)
+        object.__setattr__(new, "pre_contraction", pre_contraction)
+        new._take_pre_contraction()
+        return new
 
     def __getstate__(self) -> dict:
         """Pickled without the kernel form a per-step caller keeps on it (:func:`pam_model.native.muscles`).
@@ -86,11 +107,11 @@ class PamManipulator:
 
     def with_arm(self, arm: PlanarArm) -> "PamManipulator":
         """Return the same actuators on another arm (e.g. with true instead of nominal masses)."""
-        return PamManipulator(arm, self.joints, self.pre_contraction)
+        return self._sharing_muscles(arm, self.pre_contraction)
 
     def with_pre_contraction(self, pre_contraction: ArrayLike) -> "PamManipulator":
         """Return the same arm and muscles with ΔL0 [m] per joint, shape (n,) or (..., n) for a batch of runs."""
-        return PamManipulator(self.arm, self.joints, pre_contraction)
+        return self._sharing_muscles(self.arm, pre_contraction)
 
     def stretches(self, q: ArrayLike) -> FloatArray:
         """Muscle stretches λ, shape (..., n, 2): (L − ΔL0 ∓ q r_s)/L."""

@@ -76,11 +76,47 @@ class ArmDataError(ValueError):
 
 
 @dataclass(frozen=True)
+class ZeroPhaseFilter:
+    """A Butterworth low-pass applied forward and backward: scipy's ``sosfiltfilt`` with its defaults.
+
+    The signal is extended at both ends by ``pad`` samples of odd reflection and each pass starts from
+    the filter's steady state scaled to its first sample; those initial conditions ``zi`` are computed
+    once here, not on every call (a fit smooths its model torque at every residual evaluation).
+    """
+
+    sos: np.ndarray
+    zi: np.ndarray
+    pad: int
+
+    @classmethod
+    def butter(cls, order: int, cutoff_hz: float, rate_hz: float) -> "ZeroPhaseFilter":
+        """Return the ``order``-th order low-pass at ``cutoff_hz`` for samples at ``rate_hz``."""
+        from scipy.signal import butter, sosfilt_zi
+
+        sos = butter(order, cutoff_hz, fs=rate_hz, output="sos")
+        taps = 2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+        return cls(sos, sosfilt_zi(sos), 3 * taps)
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (K, ...) filtered along the first axis; K must exceed :attr:`pad`."""
+        from scipy.signal import sosfilt
+
+        x, pad = np.asarray(values, dtype=float), self.pad
+        if x.shape[0] <= pad:
+            raise ValueError(f"{x.shape[0]} samples are too few for a zero-phase filter that pads {pad}")
+        ext = np.concatenate((2.0 * x[:1] - x[pad:0:-1], x, 2.0 * x[-1:] - x[-2:-pad - 2:-1]))
+        zi = self.zi.reshape(self.zi.shape + (1,) * (x.ndim - 1))
+        y, _ = sosfilt(self.sos, ext, axis=0, zi=zi * ext[0])
+        y, _ = sosfilt(self.sos, y[::-1], axis=0, zi=zi * y[-1])
+        return y[::-1][pad:-pad]
+
+
+@dataclass(frozen=True)
 class ArmData:
     """Samples for the torque equation on a uniform grid, time-major: t (K,) [s].
 
     q, qd, qdd (K, n) [rad, /s, /s²] (filtered and differentiated); pressures (K, n, 2) [Pa gauge] as
-    measured; ``use`` (K,) the samples the fit uses; ``sos`` the filter (scipy second-order sections).
+    measured; ``use`` (K,) the samples the fit uses; ``smooth`` the filter q went through.
     """
 
     t: np.ndarray
@@ -89,14 +125,8 @@ class ArmData:
     qdd: np.ndarray
     pressures: np.ndarray
     use: np.ndarray
-    sos: np.ndarray
+    smooth: ZeroPhaseFilter
     source: str
-
-    def smooth(self, values: np.ndarray) -> np.ndarray:
-        """``values`` (K, ...) through the filter that q went through (zero phase)."""
-        from scipy.signal import sosfiltfilt
-
-        return sosfiltfilt(self.sos, values, axis=0)
 
 
 def differentiate(t: np.ndarray, q: np.ndarray, pressures: np.ndarray, source: str,
@@ -112,8 +142,6 @@ def differentiate(t: np.ndarray, q: np.ndarray, pressures: np.ndarray, source: s
     ArmDataError
         With too few samples, or a cutoff at or above the Nyquist frequency.
     """
-    from scipy.signal import butter, sosfiltfilt
-
     ok = np.isfinite(q).all(axis=1) & np.isfinite(pressures).all(axis=(1, 2))
     t, q, pressures = t[ok], q[ok], pressures[ok]
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -128,8 +156,8 @@ def differentiate(t: np.ndarray, q: np.ndarray, pressures: np.ndarray, source: s
     flat = pressures.reshape(len(t), -1)
     p = np.column_stack([np.interp(grid, t, flat[:, j]) for j in range(flat.shape[1])])
     p = p.reshape((-1,) + pressures.shape[1:])
-    sos = butter(FILTER_ORDER, cutoff_hz, fs=1.0 / dt, output="sos")
-    qf = sosfiltfilt(sos, q, axis=0)
+    smooth = ZeroPhaseFilter.butter(FILTER_ORDER, cutoff_hz, 1.0 / dt)
+    qf = smooth(q)
     qd = np.gradient(qf, dt, axis=0)
     qdd = np.gradient(qd, dt, axis=0)
     keep = np.zeros(grid.size, dtype=bool)
@@ -140,7 +168,7 @@ def differentiate(t: np.ndarray, q: np.ndarray, pressures: np.ndarray, source: s
     idx = np.flatnonzero(keep)
     use = np.zeros(grid.size, dtype=bool)
     use[idx[::max(1, int(np.ceil(idx.size / MAX_SAMPLES)))]] = True
-    return ArmData(grid, qf, qd, qdd, p, use, sos, source)
+    return ArmData(grid, qf, qd, qdd, p, use, smooth, source)
 
 
 def bag_data(path: Path, scenario: Any, namespace: Optional[str] = None, cutoff_hz: float = CUTOFF_HZ) -> ArmData:
@@ -264,7 +292,7 @@ def fit_arm(cfg: Mapping[str, Any], data: ArmData, groups: Sequence[str] = DEFAU
         for p, value in zip(params, theta):
             if p.group == "pre_contraction":
                 pre[p.index] = value
-        return PamManipulator(arm_from_mapping(with_values(freed, params, theta)["arm"]), base.joints, pre)
+        return base.with_arm(arm_from_mapping(with_values(freed, params, theta)["arm"])).with_pre_contraction(pre)
 
     weight = np.sqrt(np.mean(torque_sides(base, data, least_force)[0] ** 2, axis=0))
     weight = np.where(weight > 0.0, weight, 1.0)
