@@ -213,3 +213,37 @@ def test_a_second_commander_beside_a_valve_driver_is_reported_error_and_refused(
     probe.node.destroy_publisher(second)
     assert graph.alive("valve_driver")
 
+
+
+HALF_BUILT = """
+import sys
+from rclpy.node import Node
+from std_msgs.msg import String
+from pam_interfaces.runtime.loop import run_node
+
+destroyed = []
+
+
+class HalfBuilt(Node):
+    def __init__(self):
+        super().__init__("half_built")
+        self.create_subscription(String, "/half_built", lambda msg: None, 1)
+        raise ValueError("amplitude_rad: 3 values for 2 joints")
+
+    def destroy_node(self):
+        destroyed.append(True)
+        super().destroy_node()
+
+
+code = run_node(HalfBuilt, "half_built", ["half_built"])
+print("destroyed" if destroyed else "left to the collector", flush=True)
+sys.exit(code)
+"""
+
+
+def test_a_node_whose_constructor_refuses_a_parameter_is_destroyed_before_the_context_ends():
+    """A constructor that raises after the rclpy node exists leaves nothing to exit's teardown."""
+    proc = subprocess.run([sys.executable, "-c", HALF_BUILT], capture_output=True, text=True, timeout=120.0)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == "half_built: invalid parameter or configuration: amplitude_rad: 3 values for 2 joints"
+    assert proc.stdout.strip() == "destroyed"

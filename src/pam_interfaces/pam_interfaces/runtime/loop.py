@@ -2,8 +2,9 @@
 
 :func:`run_node` is the body of every node's ``main()``: it turns an invalid
 parameter into one clear line on stderr and exit code 2 *before* the node creates
-any publisher, checks the node's peers for incompatible QoS and types from the graph instead
-of rclpy's per-endpoint event handlers (:mod:`pam_interfaces.runtime.endpoint_watch`), moves every
+any publisher (destroying the part of the node its constructor had built), checks the
+node's peers for incompatible QoS and types from the graph instead of rclpy's
+per-endpoint event handlers (:mod:`pam_interfaces.runtime.endpoint_watch`), moves every
 object that exists once the node is built into the garbage
 collector's permanent generation (``gc.freeze``), requests the node's ``realtime_priority``
 (:mod:`pam_interfaces.runtime.scheduling`), or else, for a node with per-period work, a short time
@@ -23,6 +24,7 @@ rclpy is imported lazily (inside :func:`run_node`), so this module imports witho
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import contextlib
 import gc
 import sys
 import time
@@ -141,15 +143,33 @@ def _dropped_reporter(node: Any) -> Callable[[Exception], None]:
     return dropped
 
 
-def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None = None) -> int:
+def _build(node_class: type) -> Any:
+    """Return ``node_class()``; where its constructor raises, destroy the part it had built first.
+
+    An invalid parameter is found after the rclpy node exists (with its parameter services,
+    rosout publisher and time source). Left to the collector, that node would be destroyed at
+    interpreter exit, after the context is shut down; a middleware teardown in that order can
+    hang (rclpy and launch report the same), and an exit that hangs is not "one line and exit 2".
+    """
+    node = node_class.__new__(node_class)
+    try:
+        node.__init__()
+    except BaseException:
+        with contextlib.suppress(Exception):  # it failed before rclpy's part was complete
+            node.destroy_node()
+        raise
+    return node
+
+
+def run_node(factory: type, name: str, args: Sequence[str] | None = None) -> int:
     """Initialise rclpy, build a node, spin it and shut down cleanly.
 
     Parameters
     ----------
-    factory : callable
-        Builds the node (a ``rclpy.node.Node`` following :class:`ManagedNode`). It
-        must validate every parameter before creating publishers, so that an
-        invalid start moves nothing.
+    factory : type
+        The node class (a ``rclpy.node.Node`` following :class:`ManagedNode`), built
+        without arguments. It must validate every parameter before creating publishers,
+        so that an invalid start moves nothing; what it had built is destroyed when it raises.
     name : str
         Node name used in the start-up error message.
     args : sequence of str, optional
@@ -176,7 +196,7 @@ def run_node(factory: Callable[[], Any], name: str, args: Sequence[str] | None =
     node = loop = None
     try:
         try:
-            node = factory()
+            node = _build(factory)
         except _startup_errors() as exc:
             print(f"{name}: invalid parameter or configuration: {exc}", file=sys.stderr, flush=True)
             return EXIT_INVALID
