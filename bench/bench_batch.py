@@ -14,12 +14,18 @@
    (the best and the median pair; on a loaded machine the workers only get their share of it)
    and as the CPU times imply on free cores (one process's CPU over the slowest worker's share
    plus the pool's fixed cost, measured on a batch of one sample per worker).
+4. Alternated with those pairs, what the host gives two busy processes that share nothing: a
+   pure-Python arithmetic loop timed in one process, then in ``--workers`` processes at once. On
+   a virtual machine whose vCPUs share physical cores this is far below ``--workers`` however
+   the batch is written; it is printed beside the batch's speed-up, not as its ceiling (the
+   batch's compiled loop overlaps better on shared cores than the interpreter's).
 
 Figures are printed as ``BENCH name value unit`` lines (bench/README.md).
 """
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import resource
 import statistics
@@ -43,6 +49,27 @@ def children_cpu() -> float:
     """CPU seconds of the finished child processes so far."""
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
+
+
+def _spin(loops: int) -> float:
+    """CPU seconds of ``loops`` float additions in the interpreter: work that shares nothing."""
+    start, total = time.process_time(), 0.0
+    for i in range(loops):
+        total += i * 0.5
+    return time.process_time() - start
+
+
+def host_speedup(workers: int, loops: int = 10_000_000) -> float:
+    """Wall of ``loops`` in one process over that of ``workers`` processes doing as much at once, × workers."""
+    start = time.perf_counter()
+    _spin(loops)
+    one = time.perf_counter() - start
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        pool.map(_spin, [1000] * workers)  # the workers are up before the clock starts
+        start = time.perf_counter()
+        pool.map(_spin, [loops] * workers, chunksize=1)
+        together = time.perf_counter() - start
+    return workers * one / together
 
 
 def measured(fn) -> tuple[object, float, float]:
@@ -93,8 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     bench("batch.failed_runs", int(result["failed"].sum()), "runs")
 
     short = scenario.replace(duration_s=args.duration / 5)
-    ratios, serial_cpu, parallel_cpu, serial_wall = [], [], [], []
+    ratios, serial_cpu, parallel_cpu, serial_wall, host = [], [], [], [], []
     for _ in range(args.repeats):
+        host.append(host_speedup(args.workers))
         _, serial, s_cpu = measured(lambda: run_batch(short, draws, workers=1))
         _, parallel, p_cpu = measured(lambda: run_batch(short, draws, workers=args.workers))
         ratios.append(serial / parallel)
@@ -110,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     implied = statistics.median(serial_cpu) / (statistics.median(parallel_cpu) / args.workers + pool_s)
     bench(f"batch.parallel_speedup_{args.workers}_workers_free_cores_estimate", implied,
           f"ratio (one-process CPU / (workers' CPU / {args.workers} + pool); target >= {SPEEDUP_TARGET:g})")
+    bench(f"batch.host_python_loop_speedup_{args.workers}_processes", statistics.median(host),
+          f"ratio (no shared data; median of {args.repeats}, alternated with the pairs above)")
     return 0
 
 
