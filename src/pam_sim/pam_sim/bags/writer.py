@@ -118,7 +118,8 @@ class Split:
 class TopicRecord:
     """One recorded topic.
 
-    Its bag connection, how many messages it got and how many it knows were published but never arrived (``lost``).
+    Its bag connection, how many messages it got and how many it knows were published but never arrived
+    (``lost``); ``best_effort`` when it is read best effort, whose contract allows such losses.
     """
 
     name: str
@@ -126,6 +127,7 @@ class TopicRecord:
     connection: Any
     count: int = 0
     lost: int = 0
+    best_effort: bool = False
 
 
 class BagWriter:

@@ -206,6 +206,7 @@ class Recorder:
                 except LookupError as exc:
                     self._warn_once(name, f"skipping {name}: {exc}")
                     return
+                record.best_effort = self.subscriptions[name][1].qos_profile.reliability.name == "BEST_EFFORT"
                 self.log(f"{FIRST_MESSAGE_LOG} {name}")
                 first = info.get("publication_sequence_number")
                 if first is not None and first > 1 and publishers() == 1:
@@ -214,9 +215,11 @@ class Recorder:
             gap = sequence.lost(info.get("publication_sequence_number"), publishers)
             if gap:
                 record.lost += gap
+                why = ("best effort: dropped on the way, which its QoS allows" if record.best_effort else
+                       "the recorder fell further behind than the publisher's history")
                 self._warn_once(f"lost {name}", f"{name}: {gap} message(s) lost before reaching the recorder "
-                                                "(a gap in the publisher's sequence numbers: the recorder fell "
-                                                "further behind than the publisher's history); every loss is counted")
+                                                f"(a gap in the publisher's sequence numbers; {why}); every loss "
+                                                "is counted")
             self.bag.write(record, info.get("received_timestamp") or time.time_ns(), data)
 
         return on_message
@@ -415,18 +418,28 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summarize(bag: BagWriter, stopped_by: str) -> int:
-    """Print the closing summary of a recording; its exit status (1 if messages were lost or space ran out)."""
+    """Print the closing summary of a recording; its exit status.
+
+    1 if messages of a reliable topic were lost or space ran out; losses on a best-effort topic
+    (``/clock``) are reported, not failed: its QoS lets the transport drop them.
+    """
     counts = ", ".join(f"{t.name}: {t.count}" + (f" ({t.lost} lost)" if t.lost else "")
                        for t in bag.topics.values()) or "no topics"
     print(f"record: stopped by {stopped_by}; closed {bag.path}: {bag.message_count} messages ({counts})",
           file=sys.stderr)
     failed = False
-    lost = {t.name: t.lost for t in bag.topics.values() if t.lost}
-    if lost:
-        print(f"pam-arm record: error: messages published but never received: "
-              f"{', '.join(f'{n}: {k}' for n, k in lost.items())}; the bag holds every message that arrived",
-              file=sys.stderr)
-        failed = True
+    for best_effort in (False, True):
+        lost = {t.name: t.lost for t in bag.topics.values() if t.lost and t.best_effort == best_effort}
+        if not lost:
+            continue
+        listed = ", ".join(f"{n}: {k}" for n, k in lost.items())
+        if best_effort:
+            print(f"record: best-effort messages published but never received: {listed} (allowed by their QoS)",
+                  file=sys.stderr)
+        else:
+            print(f"pam-arm record: error: messages published but never received: {listed}; "
+                  "the bag holds every message that arrived", file=sys.stderr)
+            failed = True
     if bag.stop_reason is not None:
         print(f"pam-arm record: error: stopped early because {bag.stop_reason}; the bag is complete "
               f"and holds every message received until then", file=sys.stderr)
