@@ -91,6 +91,11 @@ def request_fifo(priority: int) -> SchedulingOutcome:
     return SchedulingOutcome(True, switched, f"realtime_priority {priority}: SCHED_FIFO on {switched} threads")
 
 
+def _batch_available() -> bool:
+    """Whether this system has ``SCHED_BATCH`` and per-thread ids in /proc (Linux)."""
+    return hasattr(os, "SCHED_BATCH") and os.path.isdir("/proc/self/task")
+
+
 def request_batch() -> SchedulingOutcome:
     """Put every thread of this process under ``SCHED_BATCH``, each at its nice value.
 
@@ -100,7 +105,7 @@ def request_batch() -> SchedulingOutcome:
     policy, so it holds whichever session (autogroup) the neighbours are in. Threads started later
     inherit it. Never raises: where the policy is missing or refused the process stays as it was.
     """
-    if not hasattr(os, "SCHED_BATCH") or not os.path.isdir("/proc/self/task"):
+    if not _batch_available():
         return SchedulingOutcome(False, 0, "SCHED_BATCH not available here (needs Linux); normal scheduling")
     if os.sched_getscheduler(0) == os.SCHED_BATCH:  # started so (chrt -b): nothing to switch, nor to give back
         return SchedulingOutcome(False, 0, "SCHED_BATCH already (as started)")
@@ -123,7 +128,7 @@ def end_batch() -> None:
     For a caller of :func:`request_batch` that lives on after its work (``pam-arm record`` run inside
     another program, a test process): its later threads and child processes would inherit the policy.
     """
-    if not hasattr(os, "SCHED_BATCH") or not os.path.isdir("/proc/self/task"):
+    if not _batch_available():
         return
     for tid in thread_ids():
         try:

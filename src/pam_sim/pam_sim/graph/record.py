@@ -428,18 +428,16 @@ def summarize(bag: BagWriter, stopped_by: str) -> int:
     print(f"record: stopped by {stopped_by}; closed {bag.path}: {bag.message_count} messages ({counts})",
           file=sys.stderr)
     failed = False
-    for best_effort in (False, True):
-        lost = {t.name: t.lost for t in bag.topics.values() if t.lost and t.best_effort == best_effort}
-        if not lost:
-            continue
-        listed = ", ".join(f"{n}: {k}" for n, k in lost.items())
-        if best_effort:
-            print(f"record: best-effort messages published but never received: {listed} (allowed by their QoS)",
-                  file=sys.stderr)
-        else:
-            print(f"pam-arm record: error: messages published but never received: {listed}; "
-                  "the bag holds every message that arrived", file=sys.stderr)
-            failed = True
+    lost = {t.name: t.lost for t in bag.topics.values() if t.lost and not t.best_effort}
+    dropped = {t.name: t.lost for t in bag.topics.values() if t.lost and t.best_effort}
+    if lost:
+        print(f"pam-arm record: error: messages published but never received: "
+              f"{', '.join(f'{n}: {k}' for n, k in lost.items())}; the bag holds every message that arrived",
+              file=sys.stderr)
+        failed = True
+    if dropped:
+        print(f"record: best-effort messages published but never received: "
+              f"{', '.join(f'{n}: {k}' for n, k in dropped.items())} (allowed by their QoS)", file=sys.stderr)
     if bag.stop_reason is not None:
         print(f"pam-arm record: error: stopped early because {bag.stop_reason}; the bag is complete "
               f"and holds every message received until then", file=sys.stderr)
