@@ -13,13 +13,13 @@ from pam_model.config import load_valid_config
 from pam_sim.description import TIP_LINK, robot_description
 from pam_sim.scenario import scenario_from_config
 
-yourdfpy = pytest.importorskip("yourdfpy")
-
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ["paper.yaml", "rig.yaml", "three_link.yaml"]
 
 
 def parsed(cfg):
+    # imported here, not at collection: trimesh, which it imports, costs every worker that collects this module ~1 s
+    yourdfpy = pytest.importorskip("yourdfpy")
     return yourdfpy.URDF.load(io.StringIO(robot_description(cfg)), load_meshes=False)
 
 

@@ -4,6 +4,7 @@ Same figures bit for bit whatever the executor, worker count or chunk size; a wo
 mid-study loses and duplicates nothing; an unreachable scheduler is a one-line error (exit 2);
 Ctrl-C cancels the study and stops the cluster; the default path never imports Dask.
 """
+import importlib.util
 import json
 import os
 import signal
@@ -23,7 +24,10 @@ from pam_sim.scenario import scenario_from_config
 from pam_sim.studies.batch import monte_carlo_draws, run_batch
 from pam_sim.studies.executors import LOOPBACK, LocalExecutor, open_executor, parse_scheduler
 
-pytest.importorskip("distributed")  # make setup installs it (Makefile DEPS)
+# make setup installs it (Makefile DEPS); looked up, not imported: importing it costs every worker that
+# collects this module ~0.4 s, and only the tests that start a cluster need it
+if importlib.util.find_spec("distributed") is None:
+    pytest.skip("distributed is not installed", allow_module_level=True)
 import psutil  # noqa: E402  (a dependency of distributed)
 
 #: Generous bound on any subprocess here [s]: a verdict, never a timing.

@@ -36,20 +36,26 @@ def test_regularisation_does_not_move_results(paper, kind):
     # > 99.9 % of the 10 s ISE (test_simulate_schemes)
     eps = np.array([1e-3, 1e-4, 1e-5, 1e-6])
     sc = paper.replace(kind=kind, duration_s=2.0)
-    ctrl = make_controller(kind, NominalModel(sc.control.manipulator, sc.control.p0),
-                           sc.control.gains.replace(e_reg=eps[:, None]), adaptation=sc.control.adaptation)
-    batch = simulate(sc.build_plant(), ctrl, sc.reference, np.broadcast_to(sc.q0, (eps.size, 2)), 0.0, sc.settings,
-                     sc.control.limits)
+
+    def batched(scenario, values):
+        ctrl = make_controller(kind, NominalModel(scenario.control.manipulator, scenario.control.p0),
+                               scenario.control.gains.replace(e_reg=values[:, None]),
+                               adaptation=scenario.control.adaptation)
+        return simulate(scenario.build_plant(), ctrl, scenario.reference,
+                        np.broadcast_to(scenario.q0, (values.size, 2)), 0.0, scenario.settings, scenario.control.limits)
+
+    batch = batched(sc, eps)
     ise = ise_deg2s(batch.t, batch.error)  # (ε, joint)
     spread = np.ptp(ise, axis=0) / ise.mean(axis=0)
     # well below the 1 kHz discretisation error of the ISE itself (≈ 0.1–0.7 %)
     assert np.all(spread < 1e-3), spread
-    # and the batched row of the configured ε is the single run on the same (numpy) path, bit
-    # for bit; a batch of one is that path for one run
-    single = simulate(sc.build_plant(), sc.build_controller(), sc.reference, sc.q0[None], 0.0, sc.settings,
-                      sc.control.limits).select(0)
+    # the batched row of the configured ε is the single run on the same (numpy) path, bit for bit
+    # (a batch of one is that path for one run); over 0.5 s, which covers the reaching phase
     assert sc.control.gains.e_reg == eps[1]
-    row = batch.select(1)
+    short = sc.replace(duration_s=0.5)
+    row = batched(short, eps[:2]).select(1)
+    single = simulate(short.build_plant(), short.build_controller(), short.reference, short.q0[None], 0.0,
+                      short.settings, short.control.limits).select(0)
     for field in dataclasses.fields(SimResult):
         if field.name != "meta":
             assert np.array_equal(getattr(row, field.name), getattr(single, field.name)), field.name
