@@ -87,15 +87,14 @@ def neo_hookean(muscle: MuscleParameters, geo: Geometry) -> ElasticTerms:
     mu = muscle.shear_modulus
     lam = geo.stretch
     log_psi = muscle.log_psi
+    # divisions as products with reciprocals, operation for operation as pam_model.kernel.arm (the same bits);
+    # not in ρ, so that a zero wall (R_o = R_i) gives ln 1 = 0 exactly: then E_p = 0, the Gaylord limit
+    per_lam, per_ro_sq, per_ri_sq = 1.0 / lam, 1.0 / geo.outer_radius_sq, 1.0 / geo.inner_radius_sq
     rho = 0.5 * np.log(geo.outer_radius_sq / geo.inner_radius_sq)
     phi = geo.phi
-    contact = (mu / lam) * (
-        0.5 * log_psi - rho + 0.5 * phi * (1.0 / geo.inner_radius_sq - 1.0 / geo.outer_radius_sq)
-    )
+    contact = (mu * per_lam) * (0.5 * log_psi - rho + 0.5 * phi * (per_ri_sq - per_ro_sq))
     wall = muscle.wall_area_factor
-    axial = (np.pi * mu * phi / lam) * (rho - 0.5 * log_psi) + np.pi * mu * (
-        lam * lam - 1.0 / lam
-    ) * wall / lam
+    axial = (np.pi * mu * phi * per_lam) * (rho - 0.5 * log_psi) + np.pi * mu * (lam * lam - per_lam) * wall * per_lam
     return ElasticTerms(geo.pressure_gain * contact + axial, contact)
 
 

@@ -69,16 +69,18 @@ def deformed(
     lam = np.asarray(stretch, dtype=float)
     ro0_sq = np.square(outer_radius)
     two_pi_n_sq = np.square(2.0 * np.pi * np.asarray(n_turns))
+    # divisions as products with reciprocals, operation for operation as pam_model.kernel.arm (the same bits)
+    per_tpn_sq, per_lam = 1.0 / two_pi_n_sq, 1.0 / lam
     ell = lam * length
     # b² − l² = L²(1 − λ²) + (2π n R_o)²  (eq 11), written to keep full precision near λ = 1
-    ro_sq = (length**2 * (1.0 - lam * lam) + two_pi_n_sq * ro0_sq) / two_pi_n_sq
+    ro_sq = (length**2 * (1.0 - lam * lam) + two_pi_n_sq * ro0_sq) * per_tpn_sq
     return Geometry(
         stretch=lam,
         length=ell,
         outer_radius_sq=ro_sq,
-        inner_radius_sq=ro_sq - wall / lam,
-        phi=ro_sq - ro0_sq / lam,
-        pressure_gain=np.pi * ro_sq - 2.0 * np.pi * ell * ell / two_pi_n_sq,
+        inner_radius_sq=ro_sq - wall * per_lam,
+        phi=ro_sq - ro0_sq * per_lam,
+        pressure_gain=np.pi * ro_sq - 2.0 * np.pi * ell * ell * per_tpn_sq,
     )
 
 

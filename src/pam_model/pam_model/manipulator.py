@@ -117,7 +117,7 @@ class PamManipulator:
         """Muscle stretches λ, shape (..., n, 2): (L − ΔL0 ∓ q r_s)/L."""
         travel = (np.asarray(q, dtype=float) * self._spool)[..., None] * self._sign
         length = self._bank.length
-        return (length - self._pre[..., None] + travel) / length
+        return (length - self._pre[..., None] + travel) * (1.0 / length)  # as pam_model.kernel.arm: the same bits
 
     def joint_window(self, stretch_margin: float = 0.0) -> tuple[FloatArray, FloatArray]:
         """Joint angles (lo, hi) [rad], each (..., n): the model's domain shrunk by ``stretch_margin`` [-].

@@ -10,6 +10,7 @@ cdef class Muscles:
     cdef bint terms_kept, dynamics_kept
 
     cdef int terms(self, double[::1] q, double[::1] gains, double[::1] offsets) except -1
-    cdef double elastic(self, int b, double lam, double ro_sq, double ri_sq, double phi, double gain, double rho) noexcept
+    cdef double elastic(self, int b, double lam, double per_lam, double per_ro_sq, double per_ri_sq, double phi,
+                        double gain, double rho) noexcept
     cdef int dynamics(self, double[::1] q, double[::1] qd, int at, double[::1] mass, double[::1] bias) noexcept
 

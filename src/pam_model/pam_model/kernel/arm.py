@@ -2,7 +2,7 @@
 """The arm and its muscles on floats: Γ, E_p per muscle, M(q) and C q̇ + G.
 
 Part of :mod:`pam_model.kernel` (declared in ``arm.pxd``); the numpy reference is
-:mod:`pam_model.geometry`, :mod:`pam_model.force_models` and :mod:`pam_model.arm`, term for term.
+:mod:`pam_model.geometry`, :mod:`pam_model.force_models` and :mod:`pam_model.arm`, formula for formula.
 """
 import cython
 
@@ -17,7 +17,7 @@ from .scalar import OutsideGeometry, vector, zeros
 
 FORCE_MODELS = {"neo_hookean": 0, "gaylord": 1}
 """Force models with a float form here (:mod:`pam_model.force_models` holds their numpy form)."""
-_WIDTH = cython.declare(cython.int, 14)
+_WIDTH = cython.declare(cython.int, 16)
 """Constants per muscle in :attr:`Muscles.c` (see :meth:`Muscles.__init__`)."""
 
 
@@ -43,15 +43,17 @@ class Muscles:
         c = []
         for m, (lo, hi, length, ro0_sq, two_pi_n, pre, mu, log_psi, wall) in enumerate(muscles):
             tpn_sq = two_pi_n * two_pi_n
-            # joint, spool radius signed by its travel (λ = (L − ΔL0 ∓ q r_s)/L), geometry, limits, force model
+            # joint, spool radius signed by its travel (λ = (L − ΔL0 ∓ q r_s)/L), geometry, limits, force model,
+            # the reciprocals of L and (2πn)²
             c += [m // 2, (-1.0 if m % 2 == 0 else 1.0) * spool[m // 2], length - pre, length, length * length,
-                  tpn_sq * ro0_sq, tpn_sq, ro0_sq, lo, hi, wall, 0.5 * log_psi, PI * mu, mu]
+                  tpn_sq * ro0_sq, tpn_sq, ro0_sq, lo, hi, wall, 0.5 * log_psi, PI * mu, mu, 1.0 / length,
+                  1.0 / tpn_sq]
         self.c = vector(c)
         self.diag = vector([w[r * n + r] + j[r] for r in range(n)])
         self.pairs = vector([v for r in range(n) for k in range(r + 1, n) for v in (r, k, w[r * n + k], w[k * n + r])])
         self.gw = vector(gw)
         self.th, self.om2, self.cor = zeros(n), zeros(n), zeros(n)
-        self.work = zeros(8 * n)  # λ, R_o², R_i², φ per muscle between the passes of terms()
+        self.work = zeros(10 * n)  # λ, 1/λ, 1/R_o², 1/R_i², φ per muscle between the passes of terms()
         self.kept_terms = zeros(5 * n)  # q, Γ, E_p of the last terms()
         self.kept_dynamics = zeros(n * n + 3 * n)  # q, q̇, M, C q̇ + G of the last dynamics()
         self.terms_kept = self.dynamics_kept = False
@@ -61,14 +63,16 @@ class Muscles:
     def terms(self, q: cython.double[::1], gains: cython.double[::1], offsets: cython.double[::1]) -> cython.int:
         """Write (Γ [m²], E_p [N]) of every muscle at joint angles q [rad] into ``gains``, ``offsets``.
 
-        Term for term as pam_model.geometry.deformed, in three passes over the muscles: the geometry of each
-        (its divisions independent of the other muscles'), the logarithms, the elastic forces; ``offsets`` holds
-        R_o²/R_i², then its logarithm, on the way. Each value takes the operations of one muscle at a time
-        (the same bits); only the order between muscles differs, which lets their division and libm latencies
-        overlap.
+        Operation for operation as pam_model.geometry.deformed and pam_model.force_models.neo_hookean (the
+        same bits), in three passes over the muscles: the geometry of each (its divisions independent of the
+        other muscles'), the logarithms, the elastic forces; ``offsets`` holds R_o²/R_i², then its logarithm, on
+        the way. Both take a division by a constant (L, (2πn)²) as a product with its reciprocal and invert λ,
+        R_o² and R_i² once: four divisions a muscle. Only the order between muscles differs, which lets their
+        division and libm latencies overlap.
         """
         m: cython.int
         b: cython.int
+        w: cython.int
         n: cython.int = self.n
         two_pi: cython.double = 2.0 * PI  # formed first in 2π l²/(2π n)², as in pam_model.geometry.deformed
         if self.terms_kept and same(q, 0, self.kept_terms, 0, n):
@@ -77,25 +81,27 @@ class Muscles:
             return 0
         self.terms_kept = False
         for m in range(2 * n):
-            b = m * _WIDTH
-            length: cython.double = self.c[b + 3]
-            lam = (self.c[b + 2] + q[cython.cast(cython.int, self.c[b])] * self.c[b + 1]) / length
+            b, w = m * _WIDTH, 5 * m
+            lam = (self.c[b + 2] + q[cython.cast(cython.int, self.c[b])] * self.c[b + 1]) * self.c[b + 14]
             if not self.c[b + 8] < lam < self.c[b + 9]:
                 raise OutsideGeometry(f"stretch {lam} outside ({self.c[b + 8]}, {self.c[b + 9]})")
-            tpn_sq: cython.double = self.c[b + 6]
-            ell = lam * length
-            ro_sq = (self.c[b + 4] * (1.0 - lam * lam) + self.c[b + 5]) / tpn_sq
-            gains[m] = PI * ro_sq - two_pi * ell * ell / tpn_sq
-            ri_sq = ro_sq - self.c[b + 10] / lam
-            self.work[4 * m], self.work[4 * m + 1], self.work[4 * m + 2] = lam, ro_sq, ri_sq
-            self.work[4 * m + 3] = ro_sq - self.c[b + 7] / lam
-            offsets[m] = ro_sq / ri_sq
+            per_tpn_sq: cython.double = self.c[b + 15]
+            ell = lam * self.c[b + 3]
+            ro_sq = (self.c[b + 4] * (1.0 - lam * lam) + self.c[b + 5]) * per_tpn_sq
+            gains[m] = PI * ro_sq - two_pi * ell * ell * per_tpn_sq
+            per_lam = 1.0 / lam
+            ri_sq = ro_sq - self.c[b + 10] * per_lam
+            per_ri_sq = 1.0 / ri_sq
+            self.work[w], self.work[w + 1], self.work[w + 2], self.work[w + 3] = lam, per_lam, 1.0 / ro_sq, per_ri_sq
+            self.work[w + 4] = ro_sq - self.c[b + 7] * per_lam
+            offsets[m] = ro_sq / ri_sq  # divided: exactly 1 for a zero wall (pam_model.force_models)
         if self.model == 0:  # neo-Hookean rubber (gaylord: none)
             for m in range(2 * n):
                 offsets[m] = log(offsets[m])
             for m in range(2 * n):
-                offsets[m] = self.elastic(m * _WIDTH, self.work[4 * m], self.work[4 * m + 1], self.work[4 * m + 2],
-                                          self.work[4 * m + 3], gains[m], 0.5 * offsets[m])
+                w = 5 * m
+                offsets[m] = self.elastic(m * _WIDTH, self.work[w], self.work[w + 1], self.work[w + 2],
+                                          self.work[w + 3], self.work[w + 4], gains[m], 0.5 * offsets[m])
         else:
             for m in range(2 * n):
                 offsets[m] = 0.0
@@ -108,17 +114,18 @@ class Muscles:
 
     @cython.cfunc
     @cython.exceptval(check=False)
-    def elastic(self, b: cython.int, lam: cython.double, ro_sq: cython.double, ri_sq: cython.double,
-                phi: cython.double, gain: cython.double, rho: cython.double) -> cython.double:
-        """E_p [N] of the muscle whose constants start at ``b`` (pam_model.force_models, term for term).
+    def elastic(self, b: cython.int, lam: cython.double, per_lam: cython.double, per_ro_sq: cython.double,
+                per_ri_sq: cython.double, phi: cython.double, gain: cython.double, rho: cython.double) -> cython.double:
+        """E_p [N] of the muscle whose constants start at ``b`` (pam_model.force_models' formula).
 
-        At stretch ``lam``, R_o², R_i² [m²], φ, Γ [m²] and ρ = ½ ln(R_o²/R_i²) (:meth:`terms`).
+        At stretch ``lam`` and its reciprocal, 1/R_o², 1/R_i² [1/m²], φ, Γ [m²] and ρ = ½ ln(R_o²/R_i²)
+        (:meth:`terms`).
         """
         half_log_psi: cython.double = self.c[b + 11]
         pi_mu: cython.double = self.c[b + 12]
-        contact = (self.c[b + 13] / lam) * (half_log_psi - rho + 0.5 * phi * (1.0 / ri_sq - 1.0 / ro_sq))
+        contact = (self.c[b + 13] * per_lam) * (half_log_psi - rho + 0.5 * phi * (per_ri_sq - per_ro_sq))
         wall: cython.double = self.c[b + 10]
-        axial = (pi_mu * phi / lam) * (rho - half_log_psi) + pi_mu * (lam * lam - 1.0 / lam) * wall / lam
+        axial = (pi_mu * phi * per_lam) * (rho - half_log_psi) + pi_mu * (lam * lam - per_lam) * wall * per_lam
         return gain * contact + axial
 
     @cython.cfunc
