@@ -2,7 +2,7 @@
 
 The environment is fixed at import time, before any test module can import rclpy:
 DDS discovery stays on loopback (HARD RULE) and each pytest process gets its own
-ROS_DOMAIN_ID, so concurrent sessions on one machine don't see each other's nodes.
+ROS_DOMAIN_ID, so concurrent sessions on one machine don't see each other's nodes; one BLAS thread.
 Hypothesis runs without its per-example deadline (see below). Under ``--require-ros``
 (``make test``) ROS 2 Python packages that do not import are an error, not skipped tests.
 Subprocesses (nodes, colcon builds) inherit os.environ. `make test` collects
@@ -29,6 +29,9 @@ settings.register_profile("mutation", deadline=None, max_examples=20, database=N
 settings.load_profile("pam_arm")
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# One BLAS thread unless one asks otherwise: the tests' arrays are small, and at every process start (each
+# xdist worker, CLI and node a test starts) OpenBLAS's helper threads spin about 0.1 s of CPU beside it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 use_discovery_profile(claim_id=False)  # the nodes' profile for the test processes' own contexts (several at once)
 
 # A suite started in the background of a non-interactive shell (a CI step, `cmd &`) inherits

@@ -163,6 +163,11 @@ def test_node_environment_defaults_to_loopback_discovery():
     assert node_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
+def test_node_environment_defaults_to_one_blas_thread():
+    assert node_environment({})["OPENBLAS_NUM_THREADS"] == "1"
+    assert node_environment({"OPENBLAS_NUM_THREADS": "4"})["OPENBLAS_NUM_THREADS"] == "4"
+
+
 # ------------------------------------------------------------------ trajectory params
 def test_trajectory_parameters_override_the_config_section():
     pytest.importorskip("rclpy")

@@ -53,6 +53,7 @@ a signal), also when the user stopped the graph afterwards.
 
 DDS discovery: unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is already set, the nodes get
 ``LOCALHOST``, so nothing leaves the machine by default. ``ROS_DOMAIN_ID`` is inherited.
+Unless set, ``OPENBLAS_NUM_THREADS`` is 1 (:func:`node_environment`).
 """
 from __future__ import annotations
 
@@ -138,9 +139,15 @@ def node_commands(config: Path, mode: str, duration_s: float,
 
 
 def node_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """Return the nodes' environment: ``base`` (default ``os.environ``) with loopback discovery by default."""
+    """Return the nodes' environment: ``base`` (default ``os.environ``) with loopback discovery by default.
+
+    Also one BLAS thread by default (``OPENBLAS_NUM_THREADS=1``): a node's arrays have a few elements, and
+    with more threads OpenBLAS's helpers spin about 0.1 s of CPU at every node start, beside the nodes
+    already running (measured: 0.49-0.55 s of user CPU for a controller start, 0.37-0.40 s with one thread).
+    """
     env = dict(os.environ if base is None else base)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     return env
 
 
