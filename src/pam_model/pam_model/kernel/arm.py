@@ -2,7 +2,7 @@
 """The arm and its muscles on floats: Γ, E_p per muscle, M(q) and C q̇ + G.
 
 Part of :mod:`pam_model.kernel` (declared in ``arm.pxd``); the numpy reference is
-:mod:`pam_model.geometry`, :mod:`pam_model.force_models` and :mod:`pam_model.arm`, formula for formula.
+:mod:`pam_model.geometry`, :mod:`pam_model.force_models` and :mod:`pam_model.arm`, operation for operation.
 """
 import cython
 
