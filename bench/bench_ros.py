@@ -363,7 +363,7 @@ def main() -> int:
     if args.clock_ab < 0 or args.ab_runs < 1:
         parser.error("--clock-ab must be >= 0 and --ab-runs >= 1")
     compute, compute_cpu = step_compute_s(args.config)
-    print(f"BENCH ros.lockstep_compute_us_per_step {compute * 1e6:.6g} us/step (wall, no DDS; target <= 120)")
+    print(f"BENCH ros.lockstep_compute_us_per_step {compute * 1e6:.6g} us/step (wall, no DDS; target <= 15)")
     print(f"BENCH ros.lockstep_compute_cpu_us_per_step {compute_cpu * 1e6:.6g} us/step (CPU time, no DDS)")
     if args.compute_only:
         return 0
