@@ -3,8 +3,8 @@
 
     python bench/bench_suite.py [--workers N]
 
-Runs ``pytest -q --require-ros -m "not graph" -n N --dist loadgroup test`` (the Makefile's
-``test-fast`` recipe, ``--workers`` 2 by default) in a child process with DDS on loopback, and prints
+Runs ``make test-fast TEST_WORKERS=N`` (the Makefile owns the pytest command and its environment;
+``--workers`` 2 by default) in a child process, and prints
 its wall time beside the target (under 60 s on this 2-core machine), pytest's own time and the
 number of tests passed. A failed test makes the figure meaningless: the script then exits 1.
 
@@ -33,12 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2, help="pytest-xdist workers (default 2, as make test-fast)")
     args = parser.parse_args(argv)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONDONTWRITEBYTECODE="")
-    cmd = [sys.executable, "-m", "pytest", "-q", "--require-ros", "-m", "not graph", "-n", str(args.workers),
-           "--dist", "loadgroup", "test"]
+    cmd = ["make", "--no-print-directory", "test-fast", f"TEST_WORKERS={args.workers}"]
     bench("suite.load_average_1min", os.getloadavg()[0], "processes")
     start = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - start
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
     if proc.returncode != 0:
