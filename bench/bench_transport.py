@@ -2,17 +2,16 @@
 """Price of keeping user data off Fast DDS shared memory.
 
 Bare rclpy ping-pong round trips per second with rmw_fastrtps' loopback transports (shared
-memory + UDPv4) and with every participant restricted to a UDPv4 127.0.0.1 unicast locator
-(docs/interfaces.md, *Restarts and the DDS transport*).
+memory + UDPv4) and with the nodes' participant profile, which puts user data on UDPv4
+127.0.0.1 only (``pam_interfaces.runtime.discovery.PROFILE``; docs/interfaces.md, *Restarts and
+the DDS transport*).
 
     python bench/bench_transport.py [--rounds N] [--round-trips N]
 
 Each round runs the ping-pong of ``bench/bench_ros.py`` once per configuration, each in its own
 processes (ping and echo), alternating, so both see the same load; the figures are the medians
-over the rounds and the median of the per-round ratios. ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` is
-not the way: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` rmw_fastrtps installs its own
-shared-memory + UDPv4 transports. Prints ``BENCH name value unit`` lines; never fails on a
-timing. DDS stays on loopback (``LOCALHOST`` forced for every child).
+over the rounds and the median of the per-round ratios. Prints ``BENCH name value unit`` lines;
+never fails on a timing. DDS stays on loopback (``LOCALHOST`` forced for every child).
 """
 from __future__ import annotations
 
@@ -23,20 +22,6 @@ from pathlib import Path
 import statistics
 import subprocess
 import sys
-import tempfile
-
-UDP_LOOPBACK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="udp_loopback" is_default_profile="true">
-    <rtps>
-      <defaultUnicastLocatorList>
-        <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
-      </defaultUnicastLocatorList>
-    </rtps>
-  </participant>
-</profiles>
-"""
-"""Fast DDS XML: the default participant announces only UDPv4 127.0.0.1 for user data."""
 
 HERE = Path(__file__).resolve().parent
 
@@ -70,17 +55,16 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--round-trips", type=int, default=3000)
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        profile = Path(tmp) / "udp_loopback.xml"
-        profile.write_text(UDP_LOOPBACK_PROFILE)
-        shm, udp = [], []
-        for _ in range(args.rounds):
-            shm.append(round_trips_per_s(args.round_trips, None))
-            udp.append(round_trips_per_s(args.round_trips, profile))
+    from pam_interfaces.runtime.discovery import PROFILE
+
+    shm, udp = [], []
+    for _ in range(args.rounds):
+        shm.append(round_trips_per_s(args.round_trips, None))
+        udp.append(round_trips_per_s(args.round_trips, PROFILE))
     print(f"BENCH ros.pingpong_shm_round_trips_per_s {finite_median(shm):.6g} round trips/s "
           f"(rmw_fastrtps loopback default; rounds {', '.join(f'{v:.0f}' for v in shm)})")
     print(f"BENCH ros.pingpong_udp_loopback_round_trips_per_s {finite_median(udp):.6g} round trips/s "
-          f"(UDPv4 127.0.0.1 only; rounds {', '.join(f'{v:.0f}' for v in udp)})")
+          f"(the nodes' profile: UDPv4 127.0.0.1 only; rounds {', '.join(f'{v:.0f}' for v in udp)})")
     pairs = [u / s for u, s in zip(udp, shm) if math.isfinite(u / s)]
     ratio = statistics.median(pairs) if pairs else float("nan")
     print(f"BENCH ros.pingpong_udp_over_shm {ratio:.4g} ratio (median of the per-round ratios)")

@@ -22,8 +22,15 @@ What made restarts slow (measured here beside the running graph, 2 shared cores)
   controller sends its first answer of a time line again when a reader has been matched since;
 * a restarted controller never got the state the run waits at (published, volatile, before it
   matched): a lockstep simulator republishes it once a new commander appears;
-* a restarted trajectory node publishes from its first ``/clock`` on.
+* a restarted trajectory node publishes from its first ``/clock`` on;
+* a live node kept pushing to the dead one's shared-memory port until its lease ended, each push
+  waiting on that port's lock: the simulator's event thread stood 0.6-2.3 s in Fast DDS's
+  ``SharedMemManager::Port::try_push``, and its discovery of the restarted node waited behind it
+  (beside a CPU hog 6 of 120 controller restarts took 2.0-3.0 s). On loopback the nodes' profile
+  puts user data on UDPv4 127.0.0.1 and opens no shared-memory port
+  (:func:`test_the_nodes_open_no_shared_memory_port`); then none of 120 took over 0.68 s.
 """
+from pathlib import Path
 import re
 import signal
 
@@ -97,6 +104,25 @@ def wait_ready(graph, probe, name, **parameters):
 
     assert probe.spin_until(ready, START_TIMEOUT_S), graph.output(name)[-1500:]
     return found[0]
+
+
+def shared_memory_ports(pid):
+    """Return the Fast DDS shared-memory port files process ``pid`` has mapped."""
+    maps = Path(f"/proc/{pid}/maps").read_text()
+    return sorted({line.split()[-1] for line in maps.splitlines() if "/dev/shm/fastrtps_port" in line})
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs Linux /proc/<pid>/maps")
+def test_the_nodes_open_no_shared_memory_port(graph, probe):
+    """A SIGKILLed node's shared-memory port stalls the others' sends (module docstring): none is opened.
+
+    Checked by taking the user-data locator list out of the profile: every node mapped its own port
+    files and the test failed.
+    """
+    states = probe.record(JointState, topics.JOINT_STATES)
+    lockstep_graph(graph, probe, states)
+    mapped = {name: shared_memory_ports(proc.pid) for name, proc in graph.procs.items()}
+    assert all(graph.alive(name) for name in mapped) and mapped == {name: [] for name in mapped}, mapped
 
 
 def report(kind, rejoins):

@@ -1,7 +1,7 @@
 """How a pam_arm process announces itself to the DDS graph (Fast DDS participant profile).
 
-Two things made starts and restarts slow here (loopback only, 2 shared cores), and the profile
-mends both:
+Three things made starts and restarts slow here (loopback only, 2 shared cores), and the profile
+mends them. The first two:
 
 * **Late discovery.** Fast DDS announces a new participant 5 times, 100 ms apart, then every
   3 s. In about half the starts of three nodes beside a running ``pam-arm record`` the recorder
@@ -24,6 +24,17 @@ profile announces, after which the others have dropped the dead participant). Id
 announcements to the ports of ids 0-31 only, so two participants both above that never meet.
 A clean exit releases the id at once; a full registry leaves the choice to Fast DDS.
 
+A third stalled every restart's discovery now and then: **a SIGKILLed participant's shared
+memory.** A live participant keeps sending to a dead one's shared-memory port until its lease ends,
+and each push waited there on the dead port's lock: the simulator's Fast DDS event
+thread stood 0.6-2.3 s in ``SharedMemManager::Port::try_push`` (gdb), and its receive thread,
+waiting behind it, took in a restarted controller's announcements only then. Beside a CPU hog 14 of
+120 controller restarts took over 1 s, 6 over 2 s (longest 3.0 s); with user data on UDPv4
+127.0.0.1 only, none of 120 took over 0.68 s. So while discovery stays on this host
+(:func:`loopback_only`) the profile announces a UDPv4 127.0.0.1 unicast locator for user data and
+opens no shared-memory port of its own; for a wider range (or static peers) the process's copy
+drops that locator list and Fast DDS's default transports apply.
+
 :func:`use_discovery_profile` points Fast DDS at the profile with that id, unless the user already
 names a profile file (``FASTRTPS_DEFAULT_PROFILES_FILE`` or ``FASTDDS_DEFAULT_PROFILES_FILE``):
 theirs wins. A profile pam_arm named for a parent process (inherited by the nodes it starts) is
@@ -39,17 +50,21 @@ import fcntl
 import json
 import os
 from pathlib import Path
+import re
 import socket
 import tempfile
 import time
 from typing import Final
 
 __all__ = ["LEASE_S", "PARTICIPANT_IDS", "PROFILE", "PROFILE_VARIABLES", "RESERVE_S", "claim_participant_id",
-           "participant_profile", "use_discovery_profile"]
+           "loopback_only", "participant_profile", "use_discovery_profile"]
 
 PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
-"""The profile: Fast DDS's defaults but 30 initial announcements at 100 ms, then every 0.5 s, a
-:data:`LEASE_S` lease and a 100 ms writer heartbeat; no participant id (Fast DDS chooses)."""
+"""The profile: Fast DDS's defaults but user data on UDPv4 127.0.0.1, 30 initial announcements at
+100 ms, then every 0.5 s, a :data:`LEASE_S` lease and a 100 ms writer heartbeat; no participant id
+(Fast DDS chooses)."""
+LOOPBACK_RANGES: Final = ("LOCALHOST", "OFF")
+"""The ``ROS_AUTOMATIC_DISCOVERY_RANGE`` values that keep discovery on this host."""
 PROFILE_VARIABLES: Final = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 """The variables Fast DDS (2.x: the first; 3.x: the second) reads its default profile file from."""
 PARTICIPANT_IDS: Final = 32
@@ -160,16 +175,35 @@ def release_participant_id(domain: int, participant_id: int, pid: int | None = N
             _write(path, held)
 
 
-def participant_profile(participant_id: int, directory: Path | None = None) -> Path:
-    """Return the file of :data:`PROFILE` with ``participant_id`` set (written once per id, atomically)."""
+def loopback_only(environ: MutableMapping[str, str]) -> bool:
+    """Whether ``environ`` keeps discovery on this host: a range in :data:`LOOPBACK_RANGES`, no static peers."""
+    return environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") in LOOPBACK_RANGES and not environ.get("ROS_STATIC_PEERS")
+
+
+def participant_profile(participant_id: int | None, directory: Path | None = None, loopback: bool = True) -> Path:
+    """Return a file of :data:`PROFILE` with ``participant_id`` set (None: Fast DDS chooses).
+
+    ``loopback=False`` drops its user-data locator list (Fast DDS's default transports then apply).
+    The file is :data:`PROFILE` itself for ``(None, True)``, else a copy in ``directory`` (default
+    :func:`registry_dir`), written atomically whenever its text differs (a copy an older pam_arm wrote).
+    """
+    if participant_id is None and loopback:
+        return PROFILE
     directory = registry_dir() if directory is None else directory
-    path = directory / f"fastdds_profile-{participant_id}.xml"
-    if not path.exists():
-        element = f"<rtps>\n      <participantID>{participant_id}</participantID>"
-        text = PROFILE.read_text().replace("<rtps>", element, 1)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+    text = PROFILE.read_text()
+    if participant_id is not None:
+        text = text.replace("<rtps>", f"<rtps>\n      <participantID>{participant_id}</participantID>", 1)
+    if not loopback:
+        text = re.sub(r"\n\s*<defaultUnicastLocatorList>.*?</defaultUnicastLocatorList>", "", text, count=1, flags=re.S)
+    name = "any" if participant_id is None else participant_id
+    path = directory / f"fastdds_profile-{name}{'' if loopback else '-subnet'}.xml"
+    with contextlib.suppress(OSError):
+        if path.read_text() == text:
+            return path
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
     return path
 
 
@@ -185,26 +219,33 @@ _unclaimed: set[int] = set()
 """Processes that asked for no id once (``claim_id=False``): no later call claims one for them."""
 
 
-def _claimed_profile(environ: MutableMapping[str, str]) -> Path:
-    """Return this process's profile with an id of its own, or :data:`PROFILE` where none can be claimed."""
+def _process_profile(environ: MutableMapping[str, str]) -> Path | None:
+    """Return this process's profile: with an id of its own unless it asked for none or none is free.
+
+    None (Fast DDS's defaults) only where no copy can be written for a range beyond this host.
+    """
+    loopback = loopback_only(environ)
     try:
         domain, pid = int(environ.get("ROS_DOMAIN_ID") or 0), os.getpid()
+        if pid in _unclaimed:
+            return participant_profile(None, loopback=loopback)
         if (pid, domain) not in _claimed:
             participant_id = claim_participant_id(domain, pid)
             if participant_id is None:
-                return PROFILE
-            _claimed[pid, domain] = participant_profile(participant_id)
+                return participant_profile(None, loopback=loopback)
+            _claimed[pid, domain] = participant_profile(participant_id, loopback=loopback)
             atexit.register(release_participant_id, domain, participant_id, pid)
         return _claimed[pid, domain]
     except (OSError, ValueError):  # no writable temp dir, a bad ROS_DOMAIN_ID (rclpy says so): Fast DDS chooses
-        return PROFILE
+        return PROFILE if loopback else None
 
 
 def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, claim_id: bool = True) -> None:
     """Name a participant profile in ``environ`` unless the user names one (module docstring).
 
-    ``claim_id=False`` names :data:`PROFILE` itself, for a process that opens several ROS contexts
-    at once (a test process): Fast DDS refuses a second participant of one process with the same id.
+    ``claim_id=False`` names the profile without an id (:data:`PROFILE` itself on loopback), for a
+    process that opens several ROS contexts at once (a test process): Fast DDS refuses a second
+    participant of one process with the same id.
     It holds for the rest of the process (an in-process recorder, say, claims nothing then).
     """
     if not claim_id:
@@ -212,6 +253,9 @@ def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, claim_
     named = [environ[name] for name in PROFILE_VARIABLES if environ.get(name)]
     if named and not all(_ours(value) for value in named):
         return
-    profile = PROFILE if os.getpid() in _unclaimed else _claimed_profile(environ)
+    profile = _process_profile(environ)
     for name in PROFILE_VARIABLES:
-        environ[name] = str(profile)
+        if profile is None:
+            environ.pop(name, None)
+        else:
+            environ[name] = str(profile)
