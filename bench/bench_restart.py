@@ -11,7 +11,7 @@ measurement has one source. ``--hog`` runs one busy-looping process beside it fo
 (the load the transport choice was measured under, docs/interfaces.md).
 
 Prints ``BENCH name value unit`` lines (bench/README.md); a rejoin over the test's bound is a
-figure like any other. Exits 1 only when a node kind printed no figures (the test could not run).
+figure like any other. Exits 1 only when a node kind printed no figures (the test could not run or did not end).
 DDS stays on loopback; the tests take this process's ``ROS_DOMAIN_ID``.
 """
 from __future__ import annotations
@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.hog else None
     try:
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=BENCH_TIMEOUT_S - 60)
+    except subprocess.TimeoutExpired:
+        print(f"bench_restart: the restart tests did not end within {BENCH_TIMEOUT_S - 60} s", file=sys.stderr)
+        return 1
     finally:
         if hog is not None:
             hog.kill()
