@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The per-step kernel (pam_model.kernel): which build runs and what it costs (never fails on timing).
 
-    python bench/bench_kernel.py [--no-paper] [--steps 5000]
+    python bench/bench_kernel.py [--no-paper] [--steps 5000] [--ab TREE [--ab-runs 3]]
 
 In one run, each figure beside its target and, where the machine may be loaded, as CPU time:
 
@@ -9,7 +9,10 @@ In one run, each figure beside its target and, where the machine may be loaded, 
 * ``kernel.paper_10s_sampled_1khz_{wall,cpu}``: the 10 s paper scenario at 1 kHz (``Scenario.run``,
   signals stored), target ≤ 40 ms; ``..._plain_python_cpu``: the same run on the kernel's
   source uncompiled (in this process), and the ratio;
-* ``kernel.paper_10s_continuous_{wall,cpu}``: the continuous (LSODA) run;
+* ``kernel.paper_10s_continuous_{wall,cpu}``: the continuous (LSODA) run; with ``--ab TREE``
+  (another pam_arm source tree, e.g. one from before the kernel), its best CPU in ``--ab-runs``
+  child processes of each tree, alternated, and this tree's speed-up over the other (target ≥ 2
+  over the tree before the kernel);
 * ``kernel.loop_only_cpu``: :func:`pam_model.kernel.run` alone (no recording into arrays);
 * ``kernel.controller_step_us``: median of one controller period as the node runs it, on the buffers
   of a :class:`~pam_controller.period.ControlPeriod` with its inputs written in (target ≤ 2 µs);
@@ -27,6 +30,7 @@ import argparse
 from pathlib import Path
 import re
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -64,6 +68,50 @@ def timed(fn, repeat: int = 3) -> tuple[float, float]:
     return best, best_cpu
 
 
+CONTINUOUS_RUN = """\
+import sys, time
+from pathlib import Path
+from pam_sim.scenario import load_scenario
+sc = load_scenario(Path(sys.argv[1])).replace(duration_s=10.0, rate_hz=1000.0, scheme="continuous")
+sc.run()
+best = float("inf")
+for _ in range(3):
+    cpu = time.process_time()
+    sc.run()
+    best = min(best, time.process_time() - cpu)
+print(best)
+"""
+"""A child process's best CPU [s] of three continuous 10 s runs of the configuration ``argv[1]``."""
+
+
+def continuous_ab(tree: Path, runs: int) -> None:
+    """Time the continuous paper run in ``runs`` child processes of this tree and of ``tree``, alternated.
+
+    Prints each tree's median best CPU and this tree's speed-up over ``tree``.
+    """
+    from bench_ros import tree_config, tree_environment
+
+    config = ROOT / "config" / "paper.yaml"
+    sides = {"this": (None, config), "tree": (tree_environment(tree), tree_config(tree, config))}
+    cpu: dict[str, list[float]] = {"this": [], "tree": []}
+    for i in range(2 * runs):
+        side = "tree" if i % 2 == 0 else "this"
+        env, path = sides[side]
+        done = subprocess.run([sys.executable, "-c", CONTINUOUS_RUN, str(path)], env=env, capture_output=True,
+                              text=True)
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or ["no output"])[-1]
+            where = tree if side == "tree" else ROOT
+            raise SystemExit(f"bench_kernel.py: the continuous run of {where} failed: {last}")
+        cpu[side].append(float(done.stdout.split()[-1]))
+    this, other = statistics.median(cpu["this"]), statistics.median(cpu["tree"])
+    note = f"median of {runs} processes, alternated"
+    bench("kernel.paper_10s_continuous_this_cpu", this, "s", note)
+    bench("kernel.paper_10s_continuous_tree_cpu", other, "s", f"{tree}, {note}")
+    bench("kernel.paper_10s_continuous_speedup_over_tree", other / this, "ratio",
+          "target >= 2 over the tree before the kernel")
+
+
 def import_ms() -> float:
     """Self import time [ms] of pam_model.kernel (with its modules) and pam_model.native.
 
@@ -81,7 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="controller periods timed")
     parser.add_argument("--no-paper", dest="paper", action="store_false", help="skip timing the `pam-arm paper` study")
+    parser.add_argument("--ab", type=Path, metavar="TREE",
+                        help="another pam_arm source tree: continuous runs alternated with this one's")
+    parser.add_argument("--ab-runs", type=int, default=3, help="child processes of each tree with --ab (default 3)")
     args = parser.parse_args(argv)
+    if args.ab is not None and not (args.ab / "src" / "pam_sim").is_dir():
+        parser.error(f"--ab {args.ab}: not a pam_arm source tree (no src/pam_sim)")
+    if args.ab_runs < 1:
+        parser.error(f"--ab-runs must be >= 1, got {args.ab_runs}")
     print(f"kernel: {native.describe()}", flush=True)
     bench("kernel.compiled", float(native.kernel.COMPILED), "bool")
     sc = load_scenario(ROOT / "config" / "paper.yaml").replace(duration_s=10.0, rate_hz=1000.0, scheme="sampled")
@@ -104,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     wall, cpu = timed(sc.replace(scheme="continuous").run)
     bench("kernel.paper_10s_continuous_wall", wall, "s")
     bench("kernel.paper_10s_continuous_cpu", cpu, "s")
+    if args.ab is not None:
+        continuous_ab(args.ab.resolve(), args.ab_runs)
 
     plant, ctrl = sc.build_plant(), sc.build_controller()
     k = native.kernel

@@ -299,6 +299,34 @@ def test_continuous_right_hand_side_in_the_kernel_matches_numpy(config, kind, an
     close(rhs(t, np.concatenate([x, gamma])), want)
 
 
+def test_the_continuous_right_hand_side_returns_a_new_array_each_call():
+    """Its scratch buffers are its own: an explicit Runge-Kutta method keeps the last f(t, y) it was given."""
+    from pam_sim.simulate import SYMMETRIC, _continuous_rhs
+
+    sc = load_scenario(CONFIG / "paper.yaml")
+    plant, ctrl = sc.build_plant(), sc.build_controller()
+    x0 = plant.initial_state(sc.q0, sc.qd0, ctrl.model.p0)
+    rhs = _continuous_rhs(plant, ctrl, sc.reference, x0, sc.control.limits, SYMMETRIC, 1e-3)
+    y0 = np.concatenate([x0, ctrl.initial_gamma()])
+    first = rhs(0.0, y0)
+    kept = first.copy()
+    second = rhs(0.4, y0 + 0.01)
+    assert second is not first and not np.shares_memory(first, second)
+    assert np.array_equal(first, kept) and not np.array_equal(first, second)
+
+
+@BUILDS
+def test_sinusoid_table_rows_are_the_samples(module):
+    """Row k of sinusoid_table is sinusoid_sample at times[k], bit for bit, and a given buffer is written."""
+    terms = module.vector([0.5, 1.0, 0.3, 0.1, 0.3, 1.5, -1.0, 0.0, 0.2, 4.0, 2.0, -0.2])
+    times = np.random.default_rng(5).uniform(-20.0, 20.0, 300)
+    table = np.asarray(module.sinusoid_table(terms, times)).reshape(times.size, 9)
+    rows = np.array([np.asarray(module.sinusoid_sample(terms, t)) for t in times])
+    assert np.array_equal(table, rows)
+    out = module.zeros(9)
+    assert module.sinusoid_sample(terms, times[7], out) is out and np.array_equal(np.asarray(out), rows[7])
+
+
 @pytest.mark.parametrize("config", ["paper.yaml", "rig.yaml"])
 def test_the_uncompiled_kernel_runs_the_same_loop(config):
     """The sampled loop of the kernel's plain-Python source gives the compiled loop's run bit for bit.

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from pam_model.config import ConfigError
-from pam_sim.reference import Hold, QuinticWaypoints, Sinusoid, reference_from_config
+from pam_sim.reference import Hold, QuinticWaypoints, Sinusoid, reference_from_config, reference_path
 
 H = 1e-5  # central-difference step [s]: truncation ~H² |q'''| ≈ 1e-10, rounding ~eps/H ≈ 1e-11
 
@@ -47,6 +47,18 @@ def test_sinusoid_samples_are_the_array_expressions_of_its_parameters():
         for got, want in zip(r, (offset + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg))):
             assert got.shape == (3,) and got.dtype == np.float64
             np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize("ref", [
+    Sinusoid(),
+    Sinusoid(amplitude=(0.5, 0.3, 0.2), frequency=(1.0, 1.5, 4.0), phase=(0.3, -1.0, 2.0), offset=(0.1, 0.0, -0.2)),
+], ids=["paper", "three-joint"])
+def test_sinusoid_path_is_its_samples_bit_for_bit(ref):
+    times = np.random.default_rng(4).uniform(-20.0, 20.0, 257)
+    path = reference_path(ref, times)
+    for j, field in enumerate(path):
+        assert field.shape == (times.size, len(ref.amplitude)) and field.flags.c_contiguous
+        assert np.array_equal(field, np.array([ref(t)[j] for t in times]))
 
 
 QUINTIC = QuinticWaypoints(times=[0.5, 1.5, 2.25, 4.0], points=[[0.0, 0.2, -0.1], [0.8, -0.3, 0.0], [0.8, 0.4, 0.5],

@@ -72,6 +72,12 @@ class Sinusoid:
         out = np.asarray(native.kernel.sinusoid_sample(self._terms, t))
         return Reference(out[:n], out[n:2 * n], out[2 * n:])
 
+    def path(self, t: Any) -> Reference:
+        """Return the samples at the times t (K,) [s], each (K, n): :meth:`__call__` at each time, bit for bit."""
+        n, times = len(self.amplitude), np.ascontiguousarray(t, dtype=np.float64).ravel()
+        table = np.asarray(native.kernel.sinusoid_table(self._terms, times)).reshape(times.size, 3, n)
+        return Reference(*(table[:, j].copy() for j in range(3)))
+
 
 @dataclass(frozen=True)
 class Hold:

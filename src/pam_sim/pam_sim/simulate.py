@@ -30,7 +30,7 @@ from pam_controller.sliding_mode import ControlOutput, Reference, SlidingModeCon
 from pam_controller.valves import PressureLimits
 from pam_model import native
 from pam_sim.plant import Plant
-from pam_sim.reference import ReferenceTrajectory, Sinusoid
+from pam_sim.reference import ReferenceTrajectory, Sinusoid, reference_path
 from pam_sim.sensors import Sensors, SensorState
 
 SCHEMES = ("continuous", "sampled")
@@ -260,8 +260,7 @@ def simulate(
             t = sol.t[start:start + _CHUNK]
             x = sol.y[:nx, start:start + _CHUNK].T.reshape(t.shape + shape)
             gamma = sol.y[nx:, start:start + _CHUNK].T.reshape(t.shape + controller.gamma.shape)
-            refs = [reference(ti) for ti in t]
-            stacked = Reference(*(np.array([r[j] for r in refs]) for j in range(3)))  # (chunk, n)
+            stacked = reference_path(reference, t)  # (chunk, n) each
             ref = Reference(*(_time_major(v, x.ndim) for v in stacked))
             chunks.append(_fields(t, x, stacked, evaluate(controller, x[..., :n], x[..., n:2 * n], ref, gamma, limits,
                                                                  split), (x[..., :n], x[..., n:2 * n])))
@@ -356,12 +355,14 @@ def _continuous_rhs(plant: Plant, controller: SlidingModeController, reference: 
     kernel = native.kernel
     sinusoid = kernel.vector(reference.terms()) if law is not None and isinstance(reference, Sinusoid) else None
     split_k = split.in_kernel(limits) if law is not None else None
+    scratch = [kernel.zeros(m * n) for m in (3, 4, 5)]  # the kernel's reference, law and split outputs
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         if law is not None:
-            ref = kernel.sinusoid_sample(sinusoid, t) if sinusoid is not None else np.concatenate(reference(t))
+            ref = (kernel.sinusoid_sample(sinusoid, t, scratch[0]) if sinusoid is not None
+                   else np.concatenate(reference(t)))
             try:
-                return np.asarray(kernel.flow(plant_k, law, split_k, t, y, ref, period))
+                return np.asarray(kernel.flow(plant_k, law, split_k, t, y, ref, period, scratch[1], scratch[2]))
             except ArithmeticError:  # a state the kernel declines: the numpy path answers
                 pass
         x = y[:nx].reshape(shape)

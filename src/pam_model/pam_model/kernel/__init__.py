@@ -15,11 +15,11 @@ numpy (n, 2) arrays), matrices are n·n rows. Buffers are float64 vectors (numpy
 """
 from .arm import FORCE_MODELS, Muscles
 from .law import SATURATION_TOL_NM, Law, Split
-from .loop import COMPILED, Encoder, Period, flow, record_width, run, sinusoid_sample
+from .loop import COMPILED, Encoder, Period, flow, record_width, run, sinusoid_sample, sinusoid_table
 from .plant import Held, Plant
 from .scalar import OutsideGeometry, vector, zeros
 from .summary import FIGURES, summarise, summary_width
 
 __all__ = ["COMPILED", "FIGURES", "FORCE_MODELS", "SATURATION_TOL_NM", "Encoder", "Held", "Law", "Muscles",
-           "OutsideGeometry", "Period", "Plant", "Split", "flow", "record_width", "run", "sinusoid_sample", "summarise",
-           "summary_width", "vector", "zeros"]
+           "OutsideGeometry", "Period", "Plant", "Split", "flow", "record_width", "run", "sinusoid_sample",
+           "sinusoid_table", "summarise", "summary_width", "vector", "zeros"]

@@ -48,11 +48,34 @@ def sinusoid(terms: cython.double[::1], t: cython.double, out: cython.double[::1
     return 0
 
 
-def sinusoid_sample(terms, t: float):
-    """(q [rad], q̇ [rad/s], q̈ [rad/s²]) of the sinusoid ``terms`` at t [s] as one 3n buffer (:func:`sinusoid`)."""
-    out = zeros(3 * (len(terms) // 4))
+def sinusoid_sample(terms, t: float, out=None):
+    """(q [rad], q̇ [rad/s], q̈ [rad/s²]) of the sinusoid ``terms`` at t [s] as one 3n buffer (:func:`sinusoid`).
+
+    Written into ``out`` where given (3n), else into a new buffer; returns it.
+    """
+    if out is None:
+        out = zeros(3 * (len(terms) // 4))
     sinusoid(terms, t, out)
     return out
+
+
+def sinusoid_table(terms: cython.double[::1], times: cython.double[::1]):
+    """Return the sinusoid ``terms`` at each of ``times`` [s]: one 3n row (q, q̇, q̈) per time, in one new buffer.
+
+    Row k holds :func:`sinusoid_sample` at ``times[k]``, bit for bit.
+    """
+    j: cython.int
+    k: cython.Py_ssize_t
+    m: cython.int = 3 * (len(terms) // 4)
+    count: cython.Py_ssize_t = len(times)
+    row: cython.double[::1] = zeros(m)
+    table = zeros(m * count)
+    rows: cython.double[::1] = table
+    for k in range(count):
+        sinusoid(terms, times[k], row)
+        for j in range(m):
+            rows[k * m + j] = row[j]
+    return table
 
 
 def record_width(n: int, nx: int) -> int:
@@ -233,16 +256,17 @@ def leaves(n: cython.int, nx: cython.int, x: cython.double[::1], gamma: cython.d
     return False
 
 
-def flow(plant: Plant, law: Law, split: Split, t: float, y, ref, period: float):
+def flow(plant: Plant, law: Law, split: Split, t: float, y, ref, period: float, out, alloc):
     """Return d[x, γ]/dt of the continuous scheme at t [s] for y = [x, γ] and the reference (3n).
 
     The law at y's γ, the split, the plant's derivative and γ̇ (:meth:`Law.rate`, 0 where γ has reached
-    the γ_max of the output ``period`` [s]), a new buffer.
+    the γ_max of the output ``period`` [s]), a new buffer. ``out`` (4n) and ``alloc`` (5n) are the
+    caller's scratch buffers for the law's outputs and the split's (overwritten).
     """
     j: cython.int
     n: cython.int = law.n
     nx: cython.int = plant.nx
-    out, alloc, rate = zeros(4 * n), zeros(5 * n), zeros(nx + n)
+    rate = zeros(nx + n)
     law.control(y, ref, y[nx:nx + n], 0.0, out)
     split.apply(law, out, alloc)
     plant.pressures(y, alloc, plant.press)
