@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Batch-simulation throughput (prints figures; never fails on timing).
 
-    python bench/bench_batch.py [--runs 1000] [--duration 10] [--workers N] [--repeats 2]
+    python bench/bench_batch.py [--runs 1000] [--duration 10] [--workers N] [--repeats 4]
 
 1. One 10 s paper run through ``Scenario.run`` (signals stored) and through the batch runner.
 2. ``--runs`` Monte-Carlo runs of the paper scenario (mass ± 20 %, disturbance × U[0, 2], random
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=1000, help="Monte-Carlo runs (default 1000)")
     parser.add_argument("--duration", type=float, default=10.0, help="run length [s] (default 10)")
     parser.add_argument("--workers", type=int, default=default_workers(), help="processes for the speed-up figure")
-    parser.add_argument("--repeats", type=int, default=2, help="alternated one-process/worker pairs (default 2)")
+    parser.add_argument("--repeats", type=int, default=4, help="alternated one-process/worker pairs (default 4)")
     args = parser.parse_args(argv)
 
     scenario = load_scenario(default_config_path()).replace(duration_s=args.duration, rate_hz=1000.0, scheme="sampled")
