@@ -28,8 +28,10 @@ realtime-mode period jitter.
    ``--jitter-s`` (default 60 s), ``pam-arm record`` beside it unless ``--no-record``;
    p50/p99/max of |tick interval − period| of the simulator's pacing (its 1 µs histogram,
    reported on ``/diagnostics``), lost periods, and the fraction of periods the controller
-   answered from that period's state (its ``answered_fraction``); then the minimal loop at the
-   same rate and length, and the ratio of the p99 jitters (target <= 2).
+   answered from that period's state (its ``answered_fraction``) with the two ways a period goes
+   unanswered (a late tick that applies several periods and publishes one state; a state replaced
+   in the controller's depth-1 reader before it took it); then the minimal loop at the same rate
+   and length, and the ratio of the p99 jitters (target <= 2).
    ``--realtime-priority`` gives the three nodes that ``realtime_priority`` (docs/nodes.md), and the
    minimal loop's two processes the same ``SCHED_FIFO`` priority.
 
@@ -412,6 +414,11 @@ def realtime(args: argparse.Namespace) -> None:
     print(f"BENCH ros.realtime_{rate}_lost_periods {number(last, 'lost_periods'):.6g} periods")
     print(f"BENCH ros.realtime_{rate}_answered_fraction {number(ctrl, 'answered_fraction'):.4g} ratio "
           "(periods the controller answered from that period's state; target >= 0.99)")
+    periods, ticks = number(last, "steps"), number(last, "ticks")
+    print(f"BENCH ros.realtime_{rate}_periods_without_own_state {1 - ticks / periods:.4g} fraction "
+          "(1 - ticks / periods: a late tick applies several periods and publishes one state)")
+    print(f"BENCH ros.realtime_{rate}_states_not_taken {1 - number(ctrl, 'states') / ticks:.4g} fraction "
+          "(1 - states the controller took / ticks: replaced in its depth-1 reader first)")
     floor = minimal_loop(args.jitter_rate, args.jitter_s, args.realtime_priority)
     print(f"BENCH ros.minimal_loop_{rate}_jitter_p50_us {floor['jitter_p50_us']:.6g} us (no project code)")
     print(f"BENCH ros.minimal_loop_{rate}_jitter_p99_us {floor['jitter_p99_us']:.6g} us (no project code)")
