@@ -33,7 +33,9 @@ realtime-mode period jitter.
    in the controller's depth-1 reader before it took it); then the minimal loop at the same rate
    and length, and the ratio of the p99 jitters (target <= 2).
    ``--realtime-priority`` gives the three nodes that ``realtime_priority`` (docs/nodes.md), and the
-   minimal loop's two processes the same ``SCHED_FIFO`` priority.
+   minimal loop's two processes the same ``SCHED_FIFO`` priority. Then the same at
+   ``--rig-priority`` (default 50, as a valve rig runs the nodes: figures named
+   ``ros.realtime_fifo50_...`` and ``ros.minimal_loop_fifo50_...``) where the system grants it.
 
 Prints ``BENCH name value unit`` lines (bench/README.md); never fails on a timing. DDS stays on
 loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is forced before rclpy is imported and
@@ -347,6 +349,9 @@ def main() -> int:
     parser.add_argument("--jitter-s", type=float, default=60.0, help="realtime run length [s]")
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help="realtime_priority of the three nodes in the realtime run (SCHED_FIFO 1-99; 0 = normal)")
+    parser.add_argument("--rig-priority", type=int, default=50, metavar="P",
+                        help="then the realtime run again with the three nodes and the minimal loop at SCHED_FIFO P, "
+                             "as a valve rig runs them, where the system grants it (default 50; 0: no such run)")
     parser.add_argument("--no-record", action="store_true", help="no `pam-arm record` beside the realtime graph")
     parser.add_argument("--compute-only", action="store_true", help="only the compute per lockstep step (no DDS)")
     parser.add_argument("--clock-ab", type=int, default=0, metavar="R",
@@ -364,6 +369,8 @@ def main() -> int:
     use_discovery_profile(claim_id=False)  # the nodes' discovery periods for this process's own contexts too
     if args.clock_ab < 0 or args.ab_runs < 1:
         parser.error("--clock-ab must be >= 0 and --ab-runs >= 1")
+    if not 0 <= args.rig_priority <= 99:
+        parser.error(f"--rig-priority must be 0-99, got {args.rig_priority}")
     compute, compute_cpu = step_compute_s(args.config)
     print(f"BENCH ros.lockstep_compute_us_per_step {compute * 1e6:.6g} us/step (wall, no DDS; target <= 15)")
     print(f"BENCH ros.lockstep_compute_cpu_us_per_step {compute_cpu * 1e6:.6g} us/step (CPU time, no DDS)")
@@ -377,7 +384,20 @@ def main() -> int:
         print(f"BENCH ros.estop_latency_max_ms {worst:.4g} ms (request to the first 0 Pa, {len(latencies)} e-stops "
               f"at {args.jitter_rate:g} Hz; promise <= 20)")
         realtime(args)
+        if args.rig_priority and args.rig_priority != args.realtime_priority:
+            if fifo_granted(args.rig_priority):
+                realtime(argparse.Namespace(**{**vars(args), "realtime_priority": args.rig_priority, "ab": None}),
+                         f"fifo{args.rig_priority}_")
+            else:
+                print(f"bench_ros.py: SCHED_FIFO {args.rig_priority} not granted here; no rig-priority run",
+                      file=sys.stderr)
     return 0
+
+
+def fifo_granted(priority: int) -> bool:
+    """Whether a process of this user may run under SCHED_FIFO ``priority`` (tried in a child)."""
+    probe = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
 def realtime_run(args: argparse.Namespace, seconds: float, env: dict | None = None,
@@ -398,16 +418,16 @@ def realtime_run(args: argparse.Namespace, seconds: float, env: dict | None = No
             reports["controller"][-1] if reports["controller"] else {})
 
 
-def realtime(args: argparse.Namespace) -> None:
-    """Return the realtime graph and the minimal loop at the same rate for the same time.
+def realtime(args: argparse.Namespace, label: str = "") -> None:
+    """Print the figures of the realtime graph and of the minimal loop at the same rate for the same time.
 
-    With ``--ab``, ``--ab-runs`` shorter realtime runs of the other tree alternated with as many of
-    this one's.
+    ``label`` goes before the rate in every figure's name (a run at another priority). With ``--ab``,
+    ``--ab-runs`` shorter realtime runs of the other tree alternated with as many of this one's.
     """
-    rate = f"{args.jitter_rate:g}hz"
+    rate = f"{label}{args.jitter_rate:g}hz"
     last, ctrl = realtime_run(args, args.jitter_s)
-    print(f"BENCH ros.realtime_priority {args.realtime_priority} (SCHED_FIFO priority requested; 0 = normal)")
-    print(f"BENCH ros.realtime_recorder {0 if args.no_record else 1} (pam-arm record beside the graph)")
+    print(f"BENCH ros.realtime_{label}priority {args.realtime_priority} (SCHED_FIFO priority requested; 0 = normal)")
+    print(f"BENCH ros.realtime_{label}recorder {0 if args.no_record else 1} (pam-arm record beside the graph)")
     for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us"):
         print(f"BENCH ros.realtime_{rate}_{key} {number(last, key):.6g} us")
     print(f"BENCH ros.realtime_{rate}_ticks {number(last, 'ticks'):.6g} ticks")
