@@ -89,7 +89,7 @@ def continuous_ab(tree: Path, runs: int) -> None:
 
     Prints each tree's median best CPU and this tree's speed-up over ``tree``.
     """
-    from bench_ros import tree_config, tree_environment
+    from probe.graph import tree_config, tree_environment
 
     config = ROOT / "config" / "paper.yaml"
     sides = {"this": (None, config), "tree": (tree_environment(tree), tree_config(tree, config))}

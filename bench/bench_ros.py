@@ -59,7 +59,9 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from probe.estop import estop_latency_s  # noqa: E402
-from probe.minimal import minimal_loop, ping_pong  # noqa: E402  (no project code)
+from probe.graph import number, run_graph, tree_config, tree_environment  # noqa: E402
+from probe.minimal import ping_pong  # noqa: E402  (no project code)
+from probe.realtime import fifo_granted, realtime  # noqa: E402
 
 MIN_WINDOWS = 1
 """Full 1 s diagnostics windows a lockstep run needs (besides the partial first and last)."""
@@ -111,60 +113,6 @@ def step_compute_s(config: Path, steps: int = 2000) -> tuple[float, float]:
     return (time.perf_counter() - start) / steps, (time.process_time() - cpu) / steps
 
 
-def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s: float,
-              env: dict | None = None, record: Path | None = None) -> tuple[dict[str, list], float]:
-    """Run the three nodes until the simulator finishes.
-
-    ({"simulator"|"controller": that node's diagnostics values, in order}, CPU seconds the three
-    node processes used, start-up included, from ``RUSAGE_CHILDREN``). ``env`` replaces the nodes'
-    environment (an A/B tree); ``record`` starts ``pam-arm record -o record`` beside them.
-    """
-    import resource
-
-    from diagnostic_msgs.msg import DiagnosticArray
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from pam_interfaces import topics
-    from pam_interfaces.qos import qos_for
-    from pam_sim.graph.bringup import node_commands, node_environment, stop_all
-
-    rclpy.init()
-    node = rclpy.create_node("bench_listener")
-    reports: dict[str, list] = {"simulator": [], "controller": []}
-
-    def on_diag(msg):
-        for status in msg.status:
-            kind = status.name.rpartition(": ")[2]
-            if kind in reports:
-                reports[kind].append({kv.key: kv.value for kv in status.values})
-
-    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, qos_for(topics.DIAGNOSTICS).to_rclpy())
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    procs, recorder = {}, {}
-    env = node_environment(env)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    try:
-        if record is not None:
-            recorder["record"] = subprocess.Popen([sys.executable, "-m", "pam_sim.cli", "record", "-o", str(record)],
-                                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            time.sleep(2.0)  # the recorder subscribes before the graph starts
-        for cmd in node_commands(config, mode, duration_s, extra):
-            procs[cmd.name] = subprocess.Popen(cmd.argv, env=env, stdout=subprocess.DEVNULL,
-                                               stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + timeout_s
-        while procs["sim_node"].poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        stop_all(procs)  # waits for every process, so their CPU time is in RUSAGE_CHILDREN
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        stop_all(recorder)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return reports, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-
-
 def lockstep_run(config: Path, duration_s: float, sim: dict, env: dict | None = None) -> tuple[float, float]:
     """One lockstep run of ``duration_s`` simulated seconds with extra simulator parameters ``sim``.
 
@@ -206,18 +154,6 @@ def alternate(name: str, runs: int, first: tuple[float, float], a, b) -> None:
     print(f"BENCH ros.{name}_b_graph_cpu_us_per_step {cpu_b * 1e6:.6g} us/step")
     print(f"BENCH ros.{name}_a_over_b {rate_a / rate_b:.4g} ratio (steps/s)")
     print(f"BENCH ros.{name}_a_over_b_cpu {cpu_a / cpu_b:.4g} ratio (graph CPU per step)")
-
-
-def tree_environment(tree: Path) -> dict:
-    """Return the nodes' environment with the pam_arm packages of source tree ``tree`` first on the path."""
-    paths = [str(tree / "src" / pkg) for pkg in ("pam_sim", "pam_interfaces", "pam_controller", "pam_model")]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([*paths, os.environ.get("PYTHONPATH", "")])}
-
-
-def tree_config(tree: Path, config: Path) -> Path:
-    """Return the configuration of the same name in source tree ``tree`` (its own schema), else ``config``."""
-    own = tree / "config" / config.name
-    return own if own.is_file() else config
 
 
 def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
@@ -298,11 +234,6 @@ def cold_start_s(config: Path, timeout_s: float = 30.0) -> dict[str, float]:
         node.destroy_node()
         rclpy.try_shutdown()
     return out
-
-
-def number(report: dict, key: str) -> float:
-    value = report.get(key, "")
-    return float(value) if value not in ("", None) else float("nan")
 
 
 def lockstep_figures(args: argparse.Namespace, compute: float) -> None:
@@ -392,70 +323,6 @@ def main() -> int:
                 print(f"bench_ros.py: SCHED_FIFO {args.rig_priority} not granted here; no rig-priority run",
                       file=sys.stderr)
     return 0
-
-
-def fifo_granted(priority: int) -> bool:
-    """Whether a process of this user may run under SCHED_FIFO ``priority`` (tried in a child)."""
-    probe = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
-
-
-def realtime_run(args: argparse.Namespace, seconds: float, env: dict | None = None,
-                 config: Path | None = None) -> tuple[dict, dict]:
-    """One realtime graph at ``--jitter-rate`` for ``seconds`` (``pam-arm record`` beside it unless ``--no-record``).
-
-    The last diagnostics values of the simulator and of the controller (``config``: default ``--config``).
-    """
-    import tempfile
-
-    with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
-        reports, _ = run_graph(
-            config or args.config, "realtime", seconds,
-            {name: {"control_rate_hz": args.jitter_rate, "realtime_priority": args.realtime_priority}
-             for name in ("sim_node", "controller_node", "trajectory_node")},
-            timeout_s=60 + 2 * seconds, env=env, record=None if args.no_record else Path(tmp) / "bag")
-    return (reports["simulator"][-1] if reports["simulator"] else {},
-            reports["controller"][-1] if reports["controller"] else {})
-
-
-def realtime(args: argparse.Namespace, label: str = "") -> None:
-    """Print the figures of the realtime graph and of the minimal loop at the same rate for the same time.
-
-    ``label`` goes before the rate in every figure's name (a run at another priority). With ``--ab``,
-    ``--ab-runs`` shorter realtime runs of the other tree alternated with as many of this one's.
-    """
-    rate = f"{label}{args.jitter_rate:g}hz"
-    last, ctrl = realtime_run(args, args.jitter_s)
-    print(f"BENCH ros.realtime_{label}priority {args.realtime_priority} (SCHED_FIFO priority requested; 0 = normal)")
-    print(f"BENCH ros.realtime_{label}recorder {0 if args.no_record else 1} (pam-arm record beside the graph)")
-    for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us"):
-        print(f"BENCH ros.realtime_{rate}_{key} {number(last, key):.6g} us")
-    print(f"BENCH ros.realtime_{rate}_ticks {number(last, 'ticks'):.6g} ticks")
-    print(f"BENCH ros.realtime_{rate}_lost_periods {number(last, 'lost_periods'):.6g} periods")
-    print(f"BENCH ros.realtime_{rate}_answered_fraction {number(ctrl, 'answered_fraction'):.4g} ratio "
-          "(periods the controller answered from that period's state; target >= 0.99)")
-    periods, ticks = number(last, "steps"), number(last, "ticks")
-    print(f"BENCH ros.realtime_{rate}_periods_without_own_state {1 - ticks / periods:.4g} fraction "
-          "(1 - ticks / periods: a late tick applies several periods and publishes one state)")
-    print(f"BENCH ros.realtime_{rate}_states_not_taken {1 - number(ctrl, 'states') / ticks:.4g} fraction "
-          "(1 - states the controller took / ticks: replaced in its depth-1 reader first)")
-    floor = minimal_loop(args.jitter_rate, args.jitter_s, args.realtime_priority)
-    print(f"BENCH ros.minimal_loop_{rate}_jitter_p50_us {floor['jitter_p50_us']:.6g} us (no project code)")
-    print(f"BENCH ros.minimal_loop_{rate}_jitter_p99_us {floor['jitter_p99_us']:.6g} us (no project code)")
-    ratio = number(last, "jitter_p99_us") / floor["jitter_p99_us"]
-    print(f"BENCH ros.realtime_{rate}_jitter_p99_over_minimal {ratio:.4g} ratio (target <= 2)")
-    if args.ab:
-        env, seconds = tree_environment(args.ab.resolve()), min(args.jitter_s, 20.0)
-        runs: dict[str, list[tuple[dict, dict]]] = {"a": [], "b": []}
-        for i in range(2 * args.ab_runs):
-            side = "b" if i % 2 == 0 else "a"
-            runs[side].append(realtime_run(args, seconds, env, tree_config(args.ab.resolve(), args.config))
-                              if side == "b" else realtime_run(args, seconds))
-        for side, results in runs.items():
-            for key, source in (("jitter_p99_us", 0), ("lost_periods", 0), ("answered_fraction", 1)):
-                value = statistics.median(number(r[source], key) for r in results)
-                print(f"BENCH ros.realtime_{rate}_this_vs_tree_{side}_{key} {value:.6g} (median of {len(results)} "
-                      f"{seconds:g} s runs, alternated)")
 
 
 if __name__ == "__main__":
