@@ -295,13 +295,14 @@ def main() -> int:
     parser.add_argument("--skip-realtime", action="store_true", help="no realtime run and no minimal loop")
     parser.add_argument("--skip-lockstep", action="store_true", help="no cold starts, probes or lockstep runs")
     args = parser.parse_args()
+    from pam_interfaces.params import MAX_PRIORITY
     from pam_interfaces.runtime.discovery import use_discovery_profile
 
     use_discovery_profile(claim_id=False)  # the nodes' discovery periods for this process's own contexts too
     if args.clock_ab < 0 or args.ab_runs < 1:
         parser.error("--clock-ab must be >= 0 and --ab-runs >= 1")
-    if not 0 <= args.rig_priority <= 99:
-        parser.error(f"--rig-priority must be 0-99, got {args.rig_priority}")
+    if not 0 <= args.rig_priority <= MAX_PRIORITY:
+        parser.error(f"--rig-priority must be 0-{MAX_PRIORITY}, got {args.rig_priority}")
     compute, compute_cpu = step_compute_s(args.config)
     print(f"BENCH ros.lockstep_compute_us_per_step {compute * 1e6:.6g} us/step (wall, no DDS; target <= 15)")
     print(f"BENCH ros.lockstep_compute_cpu_us_per_step {compute_cpu * 1e6:.6g} us/step (CPU time, no DDS)")
@@ -316,12 +317,12 @@ def main() -> int:
               f"at {args.jitter_rate:g} Hz; promise <= 20)")
         realtime(args)
         if args.rig_priority and args.rig_priority != args.realtime_priority:
-            if fifo_granted(args.rig_priority):
+            granted, message = fifo_granted(args.rig_priority)
+            if granted:
                 realtime(argparse.Namespace(**{**vars(args), "realtime_priority": args.rig_priority, "ab": None}),
                          f"fifo{args.rig_priority}_")
             else:
-                print(f"bench_ros.py: SCHED_FIFO {args.rig_priority} not granted here; no rig-priority run",
-                      file=sys.stderr)
+                print(f"bench_ros.py: no rig-priority run: {message}", file=sys.stderr)
     return 0
 
 

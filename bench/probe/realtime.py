@@ -11,10 +11,21 @@ from probe.graph import number, run_graph, tree_config, tree_environment
 from probe.minimal import minimal_loop
 
 
-def fifo_granted(priority: int) -> bool:
-    """Whether a process of this user may run under SCHED_FIFO ``priority`` (tried in a child)."""
-    probe = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+def fifo_granted(priority: int) -> tuple[bool, str]:
+    """Whether a process of this user gets SCHED_FIFO ``priority`` as a node asks for it, and the node's message.
+
+    Tried in a child process with the nodes' own request (:func:`pam_interfaces.runtime.scheduling.request_fifo`).
+    """
+    probe = ("from pam_interfaces.runtime.scheduling import request_fifo\n"
+             f"outcome = request_fifo({priority})\nprint(outcome.message)\nraise SystemExit(not outcome.granted)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    lines = done.stdout.strip().splitlines() or done.stderr.strip().splitlines() or ["no output"]
+    return done.returncode == 0, lines[-1]
+
+
+def share(part: float, whole: float) -> float:
+    """Return 1 - part / whole, NaN where ``whole`` is 0 or missing (a run that reported no period)."""
+    return 1.0 - part / whole if whole > 0 else float("nan")
 
 
 def realtime_run(args: argparse.Namespace, seconds: float, env: dict | None = None,
@@ -52,9 +63,9 @@ def realtime(args: argparse.Namespace, label: str = "") -> None:
     print(f"BENCH ros.realtime_{rate}_answered_fraction {number(ctrl, 'answered_fraction'):.4g} ratio "
           "(periods the controller answered from that period's state; target >= 0.99)")
     periods, ticks = number(last, "steps"), number(last, "ticks")
-    print(f"BENCH ros.realtime_{rate}_periods_without_own_state {1 - ticks / periods:.4g} fraction "
+    print(f"BENCH ros.realtime_{rate}_periods_without_own_state {share(ticks, periods):.4g} fraction "
           "(1 - ticks / periods: a late tick applies several periods and publishes one state)")
-    print(f"BENCH ros.realtime_{rate}_states_not_taken {1 - number(ctrl, 'states') / ticks:.4g} fraction "
+    print(f"BENCH ros.realtime_{rate}_states_not_taken {share(number(ctrl, 'states'), ticks):.4g} fraction "
           "(1 - states the controller took / ticks: replaced in its depth-1 reader first)")
     floor = minimal_loop(args.jitter_rate, args.jitter_s, args.realtime_priority)
     print(f"BENCH ros.minimal_loop_{rate}_jitter_p50_us {floor['jitter_p50_us']:.6g} us (no project code)")
