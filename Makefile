@@ -12,9 +12,12 @@ STAMP := $(VENV)/.stamp
 DEPS := 'ros-jazzy-rclpy[fastrtps]' ros-jazzy-common-interfaces numpy scipy pytest pytest-xdist \
 	hypothesis pyyaml rosbags matplotlib colcon-common-extensions 'dask[distributed]' \
 	'pymodbus>=3.10,<4' 'pyserial>=3.5' 'cython>=3.0' 'ruff>=0.15' yourdfpy
-# pam_model compiles its per-step kernel at install (src/pam_model/pyproject.toml; Cython here too for colcon)
+# pam_model compiles its per-step kernel and pam_interfaces its message layouts at install (their
+# pyproject.toml, src/pam_model/native_build.py; Cython here too for colcon)
 PKG_FILES := Makefile $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml) \
-	src/pam_model/pyproject.toml $(wildcard src/pam_model/pam_model/kernel/*.py src/pam_model/pam_model/kernel/*.pxd)
+	src/pam_model/pyproject.toml src/pam_interfaces/pyproject.toml src/pam_model/native_build.py \
+	src/pam_interfaces/pam_interfaces/wire.py \
+	$(wildcard src/pam_model/pam_model/kernel/*.py src/pam_model/pam_model/kernel/*.pxd)
 
 MUTATION_TOOLS := cosmic-ray==8.9.0
 MUTATION_STAMP := $(VENV)/.mutation-stamp

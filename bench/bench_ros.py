@@ -51,6 +51,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 for _var in ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER"):
     os.environ.pop(_var, None)
@@ -71,17 +73,21 @@ def step_compute_s(config: Path, steps: int = 2000) -> tuple[float, float]:
     """(wall, CPU) seconds of compute per lockstep step without DDS.
 
     The calls the two nodes make per step on the serialized messages (pam_interfaces.cdr): the
-    simulator's state packed, the controller's fast read and its period on the buffers it owns
-    (:class:`~pam_controller.period.ControlPeriod`), the command packed, offered to the guard
+    simulator's state packed, the controller's fast read, its desired sample looked up in a
+    trajectory buffer holding the run's reference (as the trajectory node streams it), its period
+    on the buffers it owns (:class:`~pam_controller.period.ControlPeriod`), the command packed, offered to the guard
     (``offer_bytes``) and held, the simulator's hold and feedback on the buffers it owns
     (:class:`~pam_sim.plant_period.PlantPeriod`) and its pressures packed. On a loaded machine
     the CPU time is the compute itself, the wall time adds the waits for a core.
     """
     from pam_controller.period import ControlPeriod
     from pam_interfaces.cdr import JointStateDecoder, JointStateEncoder, PressureDecoder, PressureEncoder
+    from pam_interfaces.layout import DesiredTrajectory
     from pam_interfaces.runtime.command_guard import CommandGuard
     from pam_interfaces.runtime.guard_io import offer_bytes
+    from pam_interfaces.runtime.trajectory_buffer import TrajectoryBuffer
     from pam_sim.plant_period import PlantPeriod
+    from pam_sim.reference import reference_path
     from pam_sim.scenario import load_scenario
 
     scenario = load_scenario(config)
@@ -96,6 +102,9 @@ def step_compute_s(config: Path, steps: int = 2000) -> tuple[float, float]:
     run = PlantPeriod(plant, plant.initial_state(scenario.q0, scenario.qd0, controller.model.p0))
     run.command[...] = controller.model.p0
     run.feedback()
+    times = np.arange(steps + 1) * dt
+    buffer = TrajectoryBuffer(n)
+    buffer.add(DesiredTrajectory(0.0, times, *reference_path(scenario.reference, times)), 0.0)
     start = cpu = 0.0
     for k in range(steps + 1):
         if k == 1:  # step 0 warms the caches
@@ -103,7 +112,7 @@ def step_compute_s(config: Path, steps: int = 2000) -> tuple[float, float]:
         sec, nanosec = divmod(k * round(dt * 1e9), 1_000_000_000)
         _, values = decode_state.accepted(encode_state(run.q, run.qd, run.torques, sec, nanosec))  # controller
         step.measured(values)
-        step.desired(scenario.reference(k * dt))
+        buffer.sample_into(k * dt, step.reference)
         step()
         offer_bytes(guard, decode_pressures, encode_pressures(step.pressures), float(k))  # simulator node
         run.command[...] = guard.output(float(k))

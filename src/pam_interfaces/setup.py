@@ -1,3 +1,6 @@
+import os
+import sys
+
 from setuptools import find_packages, setup
 
 package_name = "pam_interfaces"
@@ -8,6 +11,14 @@ ENTRY_POINTS = {
     "console_scripts": [],
 }
 
+# The fast layouts of the per-period messages (pam_interfaces/wire.py, Cython pure-Python mode) are
+# compiled where Cython and a C compiler are at hand; elsewhere the same file runs as plain Python
+# (native_build.py, a symlink to pam_model's).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from native_build import cython_extensions, optional_build_ext  # noqa: E402
+
+FALLBACK = "pam_interfaces: message layouts not compiled ({}); they run as plain Python"
+
 setup(
     name=package_name,
     version="0.1.0",
@@ -17,10 +28,12 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="pam_arm developers",
     maintainer_email="pam_arm@example.com",
     description="Topics, message layouts, QoS, units and the command guard shared by pam_arm nodes.",
     license="Apache-2.0",
     entry_points=ENTRY_POINTS,
+    ext_modules=cython_extensions({"pam_interfaces.wire": "pam_interfaces/wire.py"}, FALLBACK),
+    cmdclass={"build_ext": optional_build_ext(FALLBACK)},
 )

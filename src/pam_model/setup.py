@@ -3,7 +3,6 @@ import os
 import sys
 
 from setuptools import find_packages, setup
-from setuptools.command.build_ext import build_ext
 
 package_name = "pam_model"
 
@@ -28,42 +27,13 @@ ENTRY_POINTS = {
 # Cython and a C compiler are at hand (pyproject.toml asks for Cython; colcon uses the one in the
 # environment): every module with a .pxd, which gives the others C-level access to it. The modules
 # cimport each other, so they are built all together or not at all: elsewhere the package installs
-# without them and the same files run as plain Python.
+# without them and the same files run as plain Python (native_build.py).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from native_build import cython_extensions, optional_build_ext  # noqa: E402
+
 FALLBACK = "pam_model: kernel not compiled ({}); the per-step numerics run as plain Python"
-
-
-class OptionalBuildExt(build_ext):
-    """build_ext that installs without the extensions when the compiler fails, saying so in one line."""
-
-    def run(self):
-        try:
-            super().run()
-        except Exception as exc:  # no compiler, no Python headers: the .py files are the fallback
-            for ext in self.extensions:  # no partial or stale build: compiled modules need their compiled cimports
-                name = os.path.basename(self.get_ext_filename(ext.name))
-                for path in (self.get_ext_fullpath(ext.name), os.path.join(os.path.dirname(ext.sources[0]), name)):
-                    if os.path.exists(path):
-                        os.remove(path)
-            print(FALLBACK.format(type(exc).__name__), file=sys.stderr)
-
-
-def kernel_extensions():
-    """Return the compiled kernel modules, or none (with one line saying so) where Cython is missing."""
-    try:
-        from Cython.Compiler import Options
-        Options.buffer_max_dims = 2  # before Cython's buffer code loads: memoryview slices of 64 bytes, not 208
-        from Cython.Build import cythonize
-    except ImportError:
-        print(FALLBACK.format("Cython not installed"), file=sys.stderr)
-        return []
-    from setuptools import Extension
-    # -ffp-contract=off: no fused multiply-add, so that compiled and plain Python agree bit for bit;
-    # -lm: libm's current pow/log/exp (linked unversioned they bind to the SVID-wrapped compatibility symbols)
-    exts = [Extension("pam_model.kernel." + os.path.basename(pxd)[:-4], [pxd[:-4] + ".py"],
-                      extra_compile_args=["-O3", "-ffp-contract=off", "-fno-math-errno"], libraries=["m"])
-            for pxd in sorted(glob("pam_model/kernel/*.pxd"))]
-    return cythonize(exts, quiet=True)
-
+KERNEL = {"pam_model.kernel." + os.path.basename(pxd)[:-4]: pxd[:-4] + ".py"
+          for pxd in sorted(glob("pam_model/kernel/*.pxd"))}
 
 setup(
     name=package_name,
@@ -80,6 +50,6 @@ setup(
     description="Physics of pneumatic artificial muscles and planar arms (no rclpy).",
     license="Apache-2.0",
     entry_points=ENTRY_POINTS,
-    ext_modules=kernel_extensions(),
-    cmdclass={"build_ext": OptionalBuildExt},
+    ext_modules=cython_extensions(KERNEL, FALLBACK),
+    cmdclass={"build_ext": optional_build_ext(FALLBACK)},
 )

@@ -77,6 +77,21 @@ def test_buffer_zero_stamp_starts_on_receipt_and_prune_keeps_history():
     np.testing.assert_allclose(buf.last_position(), [1.0, -1.0])
 
 
+@pytest.mark.parametrize("t_s", [0.5, 1.0, 1.02 + 4e-10, 1.025, 1.04, 1.2])
+def test_sample_into_writes_the_samples_values_and_leaves_uncovered_times_alone(t_s):
+    """The controller's lookup (sample_into its reference buffer) gives sample()'s values for every coverage."""
+    buf = TrajectoryBuffer(2)
+    out = np.full(6, 7.0)
+    assert buf.sample_into(t_s, out) is Coverage.EMPTY and (out == 7.0).all()
+    buf.add(segment(1.0, np.arange(5) * 0.01, np.sin), receipt_s=0.0)
+    sample, coverage = buf.sample(t_s)
+    assert buf.sample_into(t_s, out) is coverage
+    if sample is None:
+        assert coverage is Coverage.AFTER and (out == 7.0).all()
+    else:
+        assert out.tobytes() == np.concatenate(sample).tobytes()
+
+
 # ------------------------------------------------------------------------ mock valves
 def test_mock_backend_is_a_first_order_lag_and_rejects_bad_input():
     now = [0.0]

@@ -54,13 +54,13 @@ from pam_interfaces.runtime.loop import run_node, steady_clock
 from pam_interfaces.runtime.node_support import config_defaults, declare, joint_names, node_config
 from pam_interfaces.runtime.rate_limit import RateLimiter
 from pam_interfaces.runtime.step_loop import step_group
-from pam_interfaces.runtime.trajectory_buffer import Coverage, TrajectoryBuffer
+from pam_interfaces.runtime.trajectory_buffer import COVERED, Coverage, TrajectoryBuffer
 
 from .config import controller_config
 from .fixed_time import fixed_time_bound
 from .parameters import GAINS, PARAMETERS, apply_parameters
 from .period import ControlPeriod
-from .sliding_mode import CHATTER_LOOP_GAIN, Reference
+from .sliding_mode import CHATTER_LOOP_GAIN
 from .valves import PressureLimits
 
 LIVE: Final = (*GAINS, "p_min_pa", "p_max_pa")
@@ -284,26 +284,29 @@ class ControllerNode(Node):
             self._wait_timer.cancel()
             return
         stamp_s, values, start = self._pending
-        ref = self._reference(stamp_s, values)
-        if ref is None:
+        if not self._reference(stamp_s, values):
             if self._wait_timer.is_canceled():
                 self._wait_timer.reset()
             return
         self._pending = None
         self._wait_timer.cancel()
-        self._command(stamp_s, values, ref, start if self._gap_since is None else time.perf_counter())
+        self._command(stamp_s, values, start if self._gap_since is None else time.perf_counter())
 
-    def _reference(self, stamp_s: float, values: Sequence[float]) -> Reference | None:
-        """Return the desired sample at ``stamp_s`` [s], the hold pose once waiting is over, or None (wait)."""
-        sample, self._coverage = self._buffer.sample(stamp_s)
-        if sample is not None:
+    def _reference(self, stamp_s: float, values: Sequence[float]) -> bool:
+        """Write the desired sample at ``stamp_s`` [s] (or, once waiting is over, the hold pose) into the period.
+
+        Into the period's reference buffer (:attr:`ControlPeriod.reference`); False: wait.
+        """
+        reference = self._step.reference
+        self._coverage = self._buffer.sample_into(stamp_s, reference)
+        if self._coverage in COVERED:
             self._gap_since, self._hold = None, None
-            return Reference(*sample)
+            return True
         now = steady_clock()
         if self._gap_since is None:
             self._gap_since = now
         if now - self._gap_since < self._wait_s:
-            return None
+            return False
         if self._hold is None:
             last = self._buffer.last_position()
             self._hold = np.array(values[:len(self._names)]) if last is None else last
@@ -312,14 +315,17 @@ class ControllerNode(Node):
                 f"{'the current position' if last is None else 'the last desired position'} "
                 f"{np.round(self._hold, 4).tolist()} rad")
         self._count["held"] += 1
-        zero = np.zeros_like(self._hold)
-        return Reference(self._hold.copy(), zero, zero.copy())
+        n = len(self._names)
+        reference[:n], reference[n:] = self._hold, 0.0
+        return True
 
-    def _command(self, stamp_s: float, values: Sequence[float], ref: Reference, start: float) -> None:
-        """One period for the state (q then q̇ first in ``values``) stamped ``stamp_s`` [s]; publish its command."""
+    def _command(self, stamp_s: float, values: Sequence[float], start: float) -> None:
+        """One period for the state (q then q̇ first in ``values``) stamped ``stamp_s`` [s]; publish its command.
+
+        The period's reference is the one :meth:`_reference` wrote.
+        """
         step = self._step
         step.measured(values)
-        step.desired(ref)
         step()
         try:
             msg = self._encode(step.pressures)
@@ -345,9 +351,11 @@ class ControllerNode(Node):
         self._loop_peak = list(map(max, self._loop_peak, step.loop_gain.tolist()))
         self._count["overruns"] += int(elapsed > self._period)
         self._stepped = True
-        self._buffer.prune(stamp_s)
 
     def _on_diagnostics(self) -> None:
+        """Report on ``/diagnostics`` (every DIAGNOSTICS_PERIOD_S); prune the trajectory buffer to the newest state."""
+        if self._last_stamp is not None:
+            self._buffer.prune(self._last_stamp)  # housekeeping, not per period: history is only kept longer
         values: dict[str, Any] = {"controller": self._controller.name, "adaptation": self._controller.adaptation.kind,
                                   "coverage": self._coverage.value,
                                   "waiting": self._pending is not None, "holding": self._hold is not None,

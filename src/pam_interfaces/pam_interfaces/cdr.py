@@ -22,14 +22,14 @@ No rclpy.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from math import isfinite
 import struct
 from typing import Any, Final, NamedTuple
 
 import numpy as np
 
 from pam_interfaces import topics
-from pam_interfaces.layout import MessageError, as_pressure_array, pack_joint_state_checks, time_to_seconds
+from pam_interfaces.layout import MessageError, as_pressure_array, pack_joint_state_checks
+from pam_interfaces.layout.stamps import WIRE
 
 __all__ = [
     "ENCAPSULATION",
@@ -48,9 +48,7 @@ ENCAPSULATION: Final[bytes] = b"\x00\x01\x00\x00"
 """CDR little-endian (XCDR1) encapsulation header, with no options."""
 _U32: Final = struct.Struct("<I")
 _STAMP: Final = struct.Struct("<iI")
-_DIM_TAIL: Final = struct.Struct("<II")
 _EMPTY: Final = np.zeros(0)
-_FLOAT64: Final = _EMPTY.dtype  # native float64 (another byte order is another dtype)
 _PAD = b"\x00"  # the padding byte (a test sets another to find the padding positions)
 
 
@@ -258,10 +256,16 @@ def encode_float64_multiarray(data: Any, dims: Sequence[tuple[str, int, int]] = 
     return w.bytes()
 
 
-def _finite_float64(values: Any, shape: tuple[int, ...]) -> bool:
-    """Whether ``values`` is a native float64 array of ``shape`` with every value finite (packed as it is)."""
-    return (type(values) is np.ndarray and values.dtype is _FLOAT64 and values.shape == shape
-            and all(map(isfinite, values.ravel().tolist())))
+_FAST_FAULTS = (TypeError, ValueError)  # a vector the fast layout refuses (wire.Frame.pack): converted instead
+
+
+def _pack(frame: Any, first: Any, second: Any = None, third: Any = None, sec: int = 0,
+          nanosec: int = 0) -> bytes | None:
+    """Return ``frame.pack`` of the vectors as they are, or None where they are not its finite float64 vectors."""
+    try:
+        return frame.pack(first, second, third, sec, nanosec)
+    except _FAST_FAULTS:
+        return None
 
 
 class JointStateEncoder:
@@ -281,8 +285,8 @@ class JointStateEncoder:
         self._n = n
         # header, stamp | frame_id, names, count, pad | q | count, pad | q̇ | count, pad | effort
         q_at = len(probe) - 3 * 8 * n - 2 * 8
-        self._names = probe[12:q_at]
-        self._mid = probe[q_at + 8 * n:q_at + 8 * n + 8]
+        self.frame = WIRE.Frame(probe, 4, [q_at + 8 * (i + i // n) for i in range(3 * n)], n)
+        """The layout (:class:`pam_interfaces.wire.Frame`): stamp at byte 4, q, q̇ and effort."""
 
     def __call__(self, q: Any, qd: Any, effort: Any, sec: int, nanosec: int) -> bytes:
         """Return the bytes of a JointState with q [rad], q̇ [rad/s], effort (n each) and the stamp.
@@ -294,11 +298,11 @@ class JointStateEncoder:
         """
         if qd is None or effort is None:
             raise MessageError("the joint state encoder writes velocities and efforts: both are needed")
-        shape = (self._n,)
-        if not (_finite_float64(q, shape) and _finite_float64(qd, shape) and _finite_float64(effort, shape)):
+        data = _pack(self.frame, q, qd, effort, sec, nanosec)
+        if data is None:
             q, qd, effort = pack_joint_state_checks(self._n, q, qd, effort)  # converted, or the error
-        return b"".join((ENCAPSULATION, _STAMP.pack(sec, nanosec), self._names, q.tobytes(), self._mid,
-                         qd.tobytes(), self._mid, effort.tobytes()))
+            data = self.frame.pack(q, qd, effort, sec, nanosec)
+        return data
 
 
 def pressure_layout(n_joints: int) -> list[tuple[str, int, int]]:
@@ -310,9 +314,11 @@ class PressureEncoder:
     """Serialize ``pressure_commands``/``muscle_pressures`` of n joints fast (layout built once)."""
 
     def __init__(self, n_joints: int) -> None:
-        self._n = n_joints
+        self._n, self._shape = n_joints, (n_joints, 2)
         probe = encode_float64_multiarray(np.zeros(2 * n_joints), pressure_layout(n_joints))
-        self._prefix = probe[:len(probe) - 16 * n_joints]
+        at = len(probe) - 16 * n_joints
+        self.frame = WIRE.Frame(probe, -1, [at + 8 * i for i in range(2 * n_joints)], 2 * n_joints)
+        """The layout (:class:`pam_interfaces.wire.Frame`): the 2n values after the layout."""
 
     def __call__(self, values: Any) -> bytes:
         """Return the bytes of the message of pressures (n, 2) or (2n,) [Pa gauge].
@@ -322,9 +328,13 @@ class PressureEncoder:
         MessageError
             As :func:`~pam_interfaces.layout.pack_pressures`: not numeric, wrong shape, not finite.
         """
-        if not (_finite_float64(values, (self._n, 2)) or _finite_float64(values, (2 * self._n,))):
+        if type(values) is np.ndarray and values.shape == self._shape:
+            values = values.reshape(-1)
+        data = _pack(self.frame, values)
+        if data is None:
             values = as_pressure_array(values, self._n, "pressures to pack")  # converted, or the error
-        return self._prefix + values.tobytes()
+            data = self.frame.pack(values.reshape(-1))
+        return data
 
 
 class JointStateDecoder:
@@ -335,22 +345,13 @@ class JointStateDecoder:
 
     def __init__(self, names: Sequence[str]) -> None:
         self._n, self._names = len(names), list(names)
-        encoder = JointStateEncoder(names)
-        self._block, self._mid = encoder._names, encoder._mid
-        self._q = 12 + len(self._block)
-        self._size = 12 + len(self._block) + 24 * self._n + 16
-        self._fields = struct.Struct(f"<{self._n}d8x{self._n}d8x{self._n}d")  # q, count + pad, q̇, count + pad, effort
-
-    def _fast_layout(self, data: bytes) -> bool:
-        q, body = self._q, 8 * self._n
-        return (len(data) >= self._size and data[:4] == ENCAPSULATION and data[12:q] == self._block
-                and data[q + body:q + body + 8] == self._mid and data[q + 2 * body + 8:q + 2 * body + 16] == self._mid)
+        self._frame = JointStateEncoder(names).frame
 
     def __call__(self, data: bytes) -> JointStateView:
-        if self._fast_layout(data):
+        if self._frame.matches(data):
             n = self._n
             sec, nanosec = _STAMP.unpack_from(data, 4)
-            values = np.frombuffer(data, dtype="<f8", count=3 * n + 2, offset=self._q)
+            values = np.frombuffer(data, dtype="<f8", count=3 * n + 2, offset=self._frame.value_at[0])
             return JointStateView(Header(Stamp(sec, nanosec), ""), self._names, values[:n], values[n + 1:2 * n + 1],
                                   values[2 * n + 2:3 * n + 2])
         return decode_joint_state(data)
@@ -363,13 +364,7 @@ class JointStateDecoder:
         the same values; for any other bytes the caller decodes them fully and validates them
         (which gives the error of the message, if any).
         """
-        if not self._fast_layout(data):
-            return None
-        values = self._fields.unpack_from(data, self._q)
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        if not (all(map(isfinite, values)) and 0 <= nanosec < 1_000_000_000):
-            return None
-        return time_to_seconds(Stamp(sec, nanosec)), values
+        return self._frame.stamped(data)
 
 
 class PressureDecoder:
@@ -379,19 +374,14 @@ class PressureDecoder:
     """
 
     def __init__(self, n_joints: int) -> None:
-        self._prefix = PressureEncoder(n_joints)._prefix
+        self._frame = PressureEncoder(n_joints).frame
         self._layout = Layout([Dimension(*d) for d in pressure_layout(n_joints)], 0)
         self._size = 2 * n_joints
-        self._values = struct.Struct(f"<{2 * n_joints}d")
-
-    def _fast_layout(self, data: bytes) -> bool:
-        at = len(self._prefix)
-        return len(data) >= at + 8 * self._size and data[:at] == self._prefix
 
     def __call__(self, data: bytes) -> Float64MultiArrayView:
-        if self._fast_layout(data):
+        if self._frame.matches(data):
             return Float64MultiArrayView(self._layout, np.frombuffer(data, dtype="<f8", count=self._size,
-                                                                    offset=len(self._prefix)))
+                                                                    offset=self._frame.value_at[0]))
         return decode_float64_multiarray(data)
 
     def accepted(self, data: bytes) -> tuple[float, ...] | None:
@@ -401,7 +391,4 @@ class PressureDecoder:
         :func:`~pam_interfaces.layout.unpack_pressures` of the decoded message accepts with the same
         values (joint-major, right then left); the caller decodes and validates any other bytes fully.
         """
-        if not self._fast_layout(data):
-            return None
-        values = self._values.unpack_from(data, len(self._prefix))
-        return values if all(map(isfinite, values)) else None
+        return self._frame.values(data)

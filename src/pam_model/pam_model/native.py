@@ -3,23 +3,20 @@
 The kernel is compiled at install where Cython and a C compiler are at hand; otherwise, or with
 the environment variable ``PAM_ARM_PURE_PYTHON=1``, its source runs as plain Python (the same
 files, so the same formulas). :func:`describe` says which; ``pam-arm --version`` prints it.
+:mod:`pam_model.builds` does the same for the suite's other compiled modules.
 """
 from __future__ import annotations
 
-import importlib.machinery
-import importlib.util
-import os
 from pathlib import Path
-import sys
 from types import ModuleType
 from typing import Final, Optional
 
 import numpy as np
 
+from .builds import PURE_ENV as PURE_ENV  # the setting's name, for the kernel's callers
+from .builds import build, exec_source, pure_python
 from .manipulator import KERNEL_FORM_KEY, PamManipulator
 
-PURE_ENV: Final[str] = "PAM_ARM_PURE_PYTHON"
-"""Set to 1 to run the kernel's source as plain Python even where it is compiled."""
 KERNEL_MODULES: Final[tuple[str, ...]] = ("scalar", "arm", "plant", "law", "loop", "summary")
 """The modules of :mod:`pam_model.kernel`, each after those it imports."""
 
@@ -30,26 +27,15 @@ def load_source(name: str = "pam_model.kernel_source") -> ModuleType:
     Each module comes from its .py file, so that their imports of each other stay uncompiled.
     """
     folder = Path(__file__).with_name("kernel")
-    package = _exec(name, folder / "__init__.py", [], run=False)
+    package = exec_source(name, folder / "__init__.py", [], run=False)
     for sub in KERNEL_MODULES:
-        setattr(package, sub, _exec(f"{name}.{sub}", folder / f"{sub}.py"))
+        setattr(package, sub, exec_source(f"{name}.{sub}", folder / f"{sub}.py"))
     package.__spec__.loader.exec_module(package)
     return package
 
 
-def _exec(name: str, path: Path, search: Optional[list] = None, run: bool = True) -> ModuleType:
-    """Load the module ``name`` from the source file ``path`` into sys.modules (executed if ``run``)."""
-    loader = importlib.machinery.SourceFileLoader(name, str(path))
-    spec = importlib.util.spec_from_file_location(name, path, loader=loader, submodule_search_locations=search)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    if run:
-        loader.exec_module(module)
-    return module
-
-
 def _load() -> ModuleType:
-    if os.environ.get(PURE_ENV, "").strip() not in ("", "0"):
+    if pure_python():
         return load_source()
     from . import kernel as built
     return built
@@ -65,8 +51,7 @@ def describe(module: ModuleType = kernel) -> str:
         built = [Path(getattr(module, sub).__file__) for sub in KERNEL_MODULES]
         names = ", ".join(path.name.split(".", 1)[0] for path in built if path.suffix != ".py")
         return f"compiled ({names}: .{built[-1].name.split('.', 1)[1]})"
-    why = f"{PURE_ENV} set" if os.environ.get(PURE_ENV, "").strip() not in ("", "0") else "no compiled extension"
-    return f"plain Python ({why})"
+    return build(module)
 
 
 def muscles(manipulator: PamManipulator, module: ModuleType = kernel) -> Optional[object]:

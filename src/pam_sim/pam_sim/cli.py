@@ -38,7 +38,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every sub-command's options."""
     parser = argparse.ArgumentParser(prog="pam-arm", description="PAM-actuated arm: simulation, control and tools.")
-    parser.add_argument("--version", action=_Version, nargs=0, help="print the version and which per-step kernel runs")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="print the version and the builds of the compiled modules")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, (module, text) in COMMANDS.items():
         p = sub.add_parser(name, help=text, description=text)
@@ -48,14 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class _Version(argparse.Action):
-    """``--version``: the package version and the per-step kernel build (pam_model.native)."""
+    """``--version``: the package version and the builds of the per-step kernel and the message layouts."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         from importlib.metadata import version
 
-        from pam_model import native
+        from pam_interfaces.layout.stamps import WIRE
+        from pam_model import builds, native
 
-        print(f"pam-arm {version('pam_sim')}; per-step kernel: {native.describe()}")
+        print(f"pam-arm {version('pam_sim')}; per-step kernel: {native.describe()}; "
+              f"message layouts: {builds.build(WIRE)}")
         parser.exit()
 
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
 from pam_interfaces.layout.checks import MessageError, _msg
+from pam_model import builds
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from builtin_interfaces.msg import Duration, Time
@@ -15,6 +16,9 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 _NS_PER_S = 1_000_000_000
 _INT32_MAX = 2**31 - 1
 _INT32_MIN = -(2**31)
+
+WIRE: Final = builds.installed_or_source("pam_interfaces.wire")
+"""The fixed message layouts (:mod:`pam_interfaces.wire`) in the build that runs; it holds the stamp formula."""
 
 
 def time_to_seconds(stamp: Any) -> float:
@@ -40,7 +44,7 @@ def time_to_seconds(stamp: Any) -> float:
     nanosec = int(stamp.nanosec)
     if not 0 <= nanosec < _NS_PER_S:
         raise MessageError(f"time stamp nanosec must be in [0, 1e9), got {nanosec}")
-    return sec + nanosec * 1e-9
+    return WIRE.seconds(sec, nanosec)
 
 
 def duration_to_seconds(duration: Any) -> float:

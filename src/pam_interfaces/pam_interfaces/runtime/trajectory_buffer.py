@@ -7,6 +7,10 @@ buffered points before that time are kept, later ones are replaced. Lookups retu
 the exact point when the time is on the sample grid (within ``match_tol_s``), a
 linear interpolation between the two neighbours otherwise.
 
+Each point is stored as one row q_d, q̇_d, q̈_d (3n), so that :meth:`TrajectoryBuffer.sample_into`
+copies an exact point into the caller's reference buffer in one step (the controller's per-period
+lookup); :meth:`TrajectoryBuffer.sample` returns the same values as new arrays.
+
 Pure Python + numpy (no rclpy), so the controller's lookup logic is testable alone.
 Units: s, rad, rad/s, rad/s².
 """
@@ -21,7 +25,7 @@ import numpy.typing as npt
 
 from pam_interfaces.layout import DesiredTrajectory
 
-__all__ = ["Coverage", "DesiredSample", "TrajectoryBuffer"]
+__all__ = ["COVERED", "Coverage", "DesiredSample", "TrajectoryBuffer"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -39,6 +43,10 @@ class Coverage(StrEnum):
     """After the last point: the stream has not caught up (or the plan has ended)."""
     EMPTY = "empty"
     """Nothing buffered yet."""
+
+
+COVERED = frozenset({Coverage.EXACT, Coverage.INTERPOLATED, Coverage.BEFORE})
+"""The coverages that give a sample."""
 
 
 class DesiredSample(NamedTuple):
@@ -68,9 +76,8 @@ class TrajectoryBuffer:
         self._keep = keep_s
         self._tol = match_tol_s
         self._t = np.empty(0)
-        self._q = np.empty((0, n_joints))
-        self._qd = np.empty((0, n_joints))
-        self._qdd = np.empty((0, n_joints))
+        self._rows = np.empty((0, 3 * n_joints))  # per point: q_d, q̇_d, q̈_d
+        self._next = 0  # the point a lookup tries first: the one after the last exact one (a stream's next period)
 
     def __len__(self) -> int:
         """Return the number of buffered points."""
@@ -83,7 +90,7 @@ class TrajectoryBuffer:
 
     def last_position(self) -> FloatArray | None:
         """q_d of the last buffered point [rad], or None if empty."""
-        return self._q[-1].copy() if self._t.size else None
+        return self._rows[-1, :self._n].copy() if self._t.size else None
 
     def add(self, desired: DesiredTrajectory, receipt_s: float) -> None:
         """Merge a validated message (``layout.unpack_desired``) received at ``receipt_s`` [s]."""
@@ -91,15 +98,16 @@ class TrajectoryBuffer:
         times = start + desired.t
         keep = self._t < times[0] - self._tol
         self._t = np.concatenate([self._t[keep], times])
-        self._q = np.concatenate([self._q[keep], desired.q])
-        self._qd = np.concatenate([self._qd[keep], desired.qd])
-        self._qdd = np.concatenate([self._qdd[keep], desired.qdd])
+        self._rows = np.concatenate([self._rows[keep], np.hstack([desired.q, desired.qd, desired.qdd])])
 
     def prune(self, now_s: float) -> None:
         """Drop points older than ``now_s − keep_s`` [s] (the one before that time is kept)."""
-        cut = int(self._t.searchsorted(now_s - self._keep)) - 1
-        if cut > 0:
-            self._t, self._q, self._qd, self._qdd = (a[cut:] for a in (self._t, self._q, self._qd, self._qdd))
+        t, oldest = self._t, now_s - self._keep
+        if t.size < 2 or not t.item(1) < oldest:  # at most one point before that time: nothing to drop
+            return
+        cut = int(t.searchsorted(oldest)) - 1
+        self._t, self._rows = t[cut:], self._rows[cut:]
+        self._next = max(0, self._next - cut)
 
     def sample(self, t_s: float) -> tuple[DesiredSample | None, Coverage]:
         """Desired sample at absolute time ``t_s`` [s] and how it was obtained.
@@ -107,23 +115,42 @@ class TrajectoryBuffer:
         Returns
         -------
         (DesiredSample or None, Coverage)
-            A sample for EXACT, INTERPOLATED and BEFORE (the first pose with zero
-            velocity and acceleration); ``None`` for AFTER and EMPTY.
+            A sample (new arrays) for the coverages of :data:`COVERED`: EXACT, INTERPOLATED and
+            BEFORE (the first pose with zero velocity and acceleration); ``None`` for AFTER and EMPTY.
         """
-        t = self._t
-        if t.size == 0:
-            return None, Coverage.EMPTY
+        out = np.empty(3 * self._n)
+        coverage = self.sample_into(t_s, out)
+        return (DesiredSample(*out.reshape(3, self._n)) if coverage in COVERED else None), coverage
+
+    def sample_into(self, t_s: float, out: FloatArray) -> Coverage:
+        """Write the desired sample at ``t_s`` [s] into ``out`` (3n: q_d, q̇_d, q̈_d) and say how it was obtained.
+
+        ``out`` is written for the coverages of :data:`COVERED` and left as it was for AFTER and EMPTY.
+        The point after the last exact one is tried first; it is taken where it is the only point
+        within ``match_tol_s`` of ``t_s``, which is the point the search finds.
+        """
+        t, tol = self._t, self._tol
+        size = t.size
+        if size == 0:
+            return Coverage.EMPTY
+        j = self._next
+        if (j < size and abs(t.item(j) - t_s) <= tol and (j == 0 or t.item(j - 1) < t_s - tol)
+                and (j + 1 == size or t.item(j + 1) > t_s + tol)):
+            out[:] = self._rows[j]
+            self._next = j + 1
+            return Coverage.EXACT
         i = int(t.searchsorted(t_s))  # the method: the np.searchsorted wrapper costs more than the search
         for j in (i - 1, i):
-            if 0 <= j < t.size and abs(t[j] - t_s) <= self._tol:
-                return DesiredSample(self._q[j].copy(), self._qd[j].copy(), self._qdd[j].copy()), Coverage.EXACT
+            if 0 <= j < size and abs(t[j] - t_s) <= tol:
+                out[:] = self._rows[j]
+                self._next = j + 1
+                return Coverage.EXACT
         if i == 0:
-            zero = np.zeros(self._n)
-            return DesiredSample(self._q[0].copy(), zero, zero.copy()), Coverage.BEFORE
+            out[:self._n] = self._rows[0, :self._n]
+            out[self._n:] = 0.0
+            return Coverage.BEFORE
         if i == t.size:
-            return None, Coverage.AFTER
+            return Coverage.AFTER
         w = (t_s - t[i - 1]) / (t[i] - t[i - 1])
-        return (
-            DesiredSample(*((1.0 - w) * a[i - 1] + w * a[i] for a in (self._q, self._qd, self._qdd))),
-            Coverage.INTERPOLATED,
-        )
+        out[:] = (1.0 - w) * self._rows[i - 1] + w * self._rows[i]
+        return Coverage.INTERPOLATED

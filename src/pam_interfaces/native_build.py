@@ -1,0 +1,1 @@
+../pam_model/native_build.py
