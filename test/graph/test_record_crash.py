@@ -10,6 +10,7 @@ Two levels:
   recovered bag holds an unbroken prefix of what was sent, at least every message the
   recorder had reported as on disk (``--progress``) before it died.
 """
+import os
 import signal
 import struct
 import subprocess
@@ -24,6 +25,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pam_interfaces import topics
 from pam_interfaces.layout import pack_joint_state
+from pam_interfaces.runtime import discovery
 from pam_sim import cli
 from pam_sim.bags.writer import CHECKPOINT_S, STORAGES
 from pam_sim.graph.record import PROGRESS_LOG
@@ -167,6 +169,65 @@ def test_sigkilled_recorder_keeps_every_checkpointed_message(tmp_path, node, sto
     window = killed_at - sent_at[len(got) - 1]  # measured, not asserted: it depends on load
     print(f"{storage}: sent {sent}, last reported on disk {reported}, recovered {len(got)}, "
           f"lost {sent - len(got)} = the last {window:.3f} s before the kill")
+
+
+HUNG_TEARDOWN = textwrap.dedent("""
+    import runpy, sys, threading
+    import rclpy.node
+
+    rclpy.node.Node.destroy_node = lambda self: threading.Event().wait()  # a middleware teardown that never ends
+    sys.argv = ["pam-arm"] + sys.argv[1:]
+    runpy.run_module("pam_sim.cli", run_name="__main__")
+""")
+
+
+@pytest.mark.ros
+def test_a_ros_teardown_that_never_ends_does_not_hold_the_recorder(tmp_path, node):
+    """SIGINT while destroying the node hangs: the bag is closed, one line says so, status 0 on time.
+
+    Checked with the bag closed after the teardown and no bound on it (as before): the recorder
+    never ends (the wait below times out).
+    """
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S
+    from pam_sim.graph.record import DRAIN_LIMIT_S
+
+    pub = node.create_publisher(JointState, topics.JOINT_STATES,
+                                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen([sys.executable, "-c", HUNG_TEARDOWN, "record", topics.JOINT_STATES, "-o", str(bag),
+                             "--progress"], stderr=subprocess.PIPE, text=True)
+    err: list[str] = []
+    reader = threading.Thread(target=_lines, args=(proc.stderr, err), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60
+        while pub.get_subscription_count() == 0:
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(err)
+            time.sleep(0.05)
+        sent = 0
+        while not any(line.startswith(PROGRESS_LOG) for line in err):  # something on disk
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(err)
+            pub.publish(pack_joint_state(["j"], [float(sent)], None, None, 1e-3 * sent))
+            sent += 1
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        status = proc.wait(timeout=DRAIN_LIMIT_S + TEARDOWN_LIMIT_S + 20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=10)  # to the end of its stderr
+    text = "".join(err)
+    assert status == 0, text
+    assert "ROS teardown did not end" in text and "Traceback" not in text
+    registry = discovery._read(discovery._registry_file(int(os.environ.get("ROS_DOMAIN_ID") or 0), None))
+    assert all(entry["pid"] != proc.pid for entry in registry.values()), registry  # its participant id given back
+    assert cli.main(["bag", "verify", str(bag)]) == 0
+    got = [int(m.position[0]) for _, m in stock_read(bag)]
+    assert 0 < len(got) <= sent and got == list(range(got[0], got[0] + len(got)))
 
 
 # ------------------------------------------------------------------------- damaged bags

@@ -11,7 +11,7 @@ from rosbags.rosbag2.storage_mcap import McapReader
 from ruamel.yaml import YAML
 
 from pam_sim.bags.writer import BagWriter, Split
-from pam_sim.graph.record import split_options
+from pam_sim.graph.record_command import split_options
 
 STRING = "std_msgs/msg/String"
 

@@ -16,7 +16,7 @@ from pam_model.schema import ConfigError
 #: sub-command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("pam_sim.studies.experiment", "run the paper's Section 5 experiment offline (no ROS)"),
-    "record": ("pam_sim.graph.record", "record topics into a rosbag2 bag (MCAP or sqlite3)"),
+    "record": ("pam_sim.graph.record_command", "record topics into a rosbag2 bag (MCAP or sqlite3)"),
     "echo": ("pam_sim.graph.echo", "print live messages of a topic (like ros2 topic echo)"),
     "up": ("pam_sim.graph.bringup", "start the simulator, controller and trajectory nodes (ROS 2 graph)"),
     "bag": ("pam_sim.bags.command", "repair (recover) or check (verify) a rosbag2 bag"),

@@ -217,6 +217,14 @@ _claimed: dict[tuple[int, int], Path] = {}
 """This process's profile per (pid, domain): a second call (or a forked child's) claims no second id."""
 _unclaimed: set[int] = set()
 """Processes that asked for no id once (``claim_id=False``): no later call claims one for them."""
+_held: list[tuple[int, int, int]] = []
+"""(domain, participant id, pid) of every id this process claimed and has not given back."""
+
+
+def release_claims() -> None:
+    """Give back every participant id this process claimed: at exit, or before an exit that skips ``atexit``."""
+    while _held:
+        release_participant_id(*_held.pop())
 
 
 def _process_profile(environ: MutableMapping[str, str]) -> Path | None:
@@ -234,7 +242,9 @@ def _process_profile(environ: MutableMapping[str, str]) -> Path | None:
             if participant_id is None:
                 return participant_profile(None, loopback=loopback)
             _claimed[pid, domain] = participant_profile(participant_id, loopback=loopback)
-            atexit.register(release_participant_id, domain, participant_id, pid)
+            if not _held:
+                atexit.register(release_claims)
+            _held.append((domain, participant_id, pid))
         return _claimed[pid, domain]
     except (OSError, ValueError):  # no writable temp dir, a bad ROS_DOMAIN_ID (rclpy says so): Fast DDS chooses
         return PROFILE if loopback else None
