@@ -114,6 +114,30 @@ def _lines(stream, into):
         into.append(line)
 
 
+def _matched_recorder(node, command):
+    """Start ``command`` (a recorder of joint_states) and a reliable publisher; return them once matched.
+
+    (publisher, process, its stderr lines so far, the thread reading them, the deadline of the test).
+    """
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    pub = node.create_publisher(JointState, topics.JOINT_STATES,
+                                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    proc = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    err: list[str] = []
+    reader = threading.Thread(target=_lines, args=(proc.stderr, err), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while pub.get_subscription_count() == 0:
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            proc.wait()
+            raise AssertionError("".join(err))
+        time.sleep(0.05)
+    return pub, proc, err, reader, deadline
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize("storage", STORAGES)
 def test_sigkilled_recorder_keeps_every_checkpointed_message(tmp_path, node, storage):
@@ -121,23 +145,11 @@ def test_sigkilled_recorder_keeps_every_checkpointed_message(tmp_path, node, sto
 
     Both then fail (fewer messages recovered than reported on disk).
     """
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-
-    pub = node.create_publisher(JointState, topics.JOINT_STATES,
-                                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-m", "pam_sim.cli", "record", topics.JOINT_STATES, "-o", str(bag),
-                             "--storage", storage, "--progress"], stderr=subprocess.PIPE, text=True)
-    err: list[str] = []
-    reader = threading.Thread(target=_lines, args=(proc.stderr, err), daemon=True)
-    reader.start()
+    pub, proc, err, reader, deadline = _matched_recorder(node, [
+        sys.executable, "-m", "pam_sim.cli", "record", topics.JOINT_STATES, "-o", str(bag), "--storage", storage,
+        "--progress"])
     try:
-        deadline = time.monotonic() + 60
-        while pub.get_subscription_count() == 0:
-            assert proc.poll() is None and time.monotonic() < deadline, "".join(err)
-            time.sleep(0.05)
-
         def on_disk():
             return max([int(line.split()[2]) for line in err if line.startswith(PROGRESS_LOG)], default=0)
 
@@ -188,25 +200,13 @@ def test_a_ros_teardown_that_never_ends_does_not_hold_the_recorder(tmp_path, nod
     Checked with the bag closed after the teardown and no bound on it (as before): the recorder
     never ends (the wait below times out).
     """
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-
     from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S
     from pam_sim.graph.record import DRAIN_LIMIT_S
 
-    pub = node.create_publisher(JointState, topics.JOINT_STATES,
-                                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-c", HUNG_TEARDOWN, "record", topics.JOINT_STATES, "-o", str(bag),
-                             "--progress"], stderr=subprocess.PIPE, text=True)
-    err: list[str] = []
-    reader = threading.Thread(target=_lines, args=(proc.stderr, err), daemon=True)
-    reader.start()
+    pub, proc, err, reader, deadline = _matched_recorder(node, [
+        sys.executable, "-c", HUNG_TEARDOWN, "record", topics.JOINT_STATES, "-o", str(bag), "--progress"])
     try:
-        deadline = time.monotonic() + 60
-        while pub.get_subscription_count() == 0:
-            assert proc.poll() is None and time.monotonic() < deadline, "".join(err)
-            time.sleep(0.05)
         sent = 0
         while not any(line.startswith(PROGRESS_LOG) for line in err):  # something on disk
             assert proc.poll() is None and time.monotonic() < deadline, "".join(err)
