@@ -140,11 +140,13 @@ def _schedule(pid: int, policy: int, priority: int) -> None:
             continue
 
 
-def minimal_loop(rate_hz: float, seconds: float, priority: int = 0) -> dict[str, float]:
+def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: int = 10) -> dict[str, float]:
     """Return a steady-clock timer at ``rate_hz`` publishing to the echo for ``seconds``.
 
     ``ticks`` and ``jitter_p50_us``/``jitter_p99_us``/``jitter_max_us`` of |tick interval −
-    period|. ``priority`` > 0: both processes run under ``SCHED_FIFO`` at that priority meanwhile.
+    period|; ``periods_beyond_catch_up``: the whole periods of each interval beyond ``catch_up``,
+    summed (the periods a node that applies at most ``catch_up`` per tick would lose to these
+    gaps). ``priority`` > 0: both processes run under ``SCHED_FIFO`` at that priority meanwhile.
     """
     from rclpy.clock import Clock, ClockType
     from std_msgs.msg import Float64MultiArray
@@ -173,12 +175,14 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0) -> dict[str,
         if priority > 0:
             _schedule(os.getpid(), os.SCHED_OTHER, 0)
         session.close()
-    dev = np.abs(np.diff(ticks) - 1.0 / rate_hz) * 1e6
+    intervals = np.diff(ticks)
+    dev = np.abs(intervals - 1.0 / rate_hz) * 1e6
     if dev.size == 0:
         raise RuntimeError("the minimal loop ticked less than twice")
     p50, p99 = np.percentile(dev, [50, 99])
+    beyond = np.maximum(0.0, np.floor(intervals * rate_hz) - catch_up).sum()
     return {"ticks": float(len(ticks)), "jitter_p50_us": float(p50), "jitter_p99_us": float(p99),
-            "jitter_max_us": float(dev.max())}
+            "jitter_max_us": float(dev.max()), "periods_beyond_catch_up": float(beyond)}
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import statistics
 import subprocess
 import sys
 
+from pam_sim.nodes.pacing import MAX_CATCH_UP
 from probe.graph import number, run_graph, tree_config, tree_environment
 from probe.minimal import minimal_loop
 
@@ -67,9 +68,11 @@ def realtime(args: argparse.Namespace, label: str = "") -> None:
           "(1 - ticks / periods: a late tick applies several periods and publishes one state)")
     print(f"BENCH ros.realtime_{rate}_states_not_taken {share(number(ctrl, 'states'), ticks):.4g} fraction "
           "(1 - states the controller took / ticks: replaced in its depth-1 reader first)")
-    floor = minimal_loop(args.jitter_rate, args.jitter_s, args.realtime_priority)
-    print(f"BENCH ros.minimal_loop_{rate}_jitter_p50_us {floor['jitter_p50_us']:.6g} us (no project code)")
-    print(f"BENCH ros.minimal_loop_{rate}_jitter_p99_us {floor['jitter_p99_us']:.6g} us (no project code)")
+    floor = minimal_loop(args.jitter_rate, args.jitter_s, args.realtime_priority, MAX_CATCH_UP)
+    for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us"):
+        print(f"BENCH ros.minimal_loop_{rate}_{key} {floor[key]:.6g} us (no project code)")
+    print(f"BENCH ros.minimal_loop_{rate}_periods_beyond_catch_up {floor['periods_beyond_catch_up']:.6g} periods "
+          f"(its gaps' whole periods beyond {MAX_CATCH_UP}: what the simulator's catch-up would lose to them)")
     ratio = number(last, "jitter_p99_us") / floor["jitter_p99_us"]
     print(f"BENCH ros.realtime_{rate}_jitter_p99_over_minimal {ratio:.4g} ratio (target <= 2)")
     if args.ab:
