@@ -17,3 +17,10 @@ def test_the_checkpoint_interval():
 def test_the_take_period():
     (period,) = after("docs/recording.md", "every `TAKE_PERIOD_S` =", 1)
     assert period.value * 1e-3 == record.TAKE_PERIOD_S  # printed in ms
+
+
+def test_the_teardown_bound():
+    from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S
+
+    (limit,) = after("docs/recording.md", "gets at most `TEARDOWN_LIMIT_S` =", 1)
+    assert limit.value == TEARDOWN_LIMIT_S

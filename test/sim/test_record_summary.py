@@ -1,8 +1,8 @@
-"""The recorder's closing summary and exit status (``pam_sim.graph.record.summarize``), without ROS."""
+"""The recorder's closing summary and exit status (``pam_sim.graph.record_command.summarize``), without ROS."""
 import pytest
 
 from pam_sim.bags.writer import BagWriter
-from pam_sim.graph.record import summarize
+from pam_sim.graph.record_command import summarize
 
 STRING = "std_msgs/msg/String"
 
