@@ -346,12 +346,13 @@ class JointStateDecoder:
     def __init__(self, names: Sequence[str]) -> None:
         self._n, self._names = len(names), list(names)
         self._frame = JointStateEncoder(names).frame
+        self._q = self._frame.value_at[0]
 
     def __call__(self, data: bytes) -> JointStateView:
         if self._frame.matches(data):
             n = self._n
             sec, nanosec = _STAMP.unpack_from(data, 4)
-            values = np.frombuffer(data, dtype="<f8", count=3 * n + 2, offset=self._frame.value_at[0])
+            values = np.frombuffer(data, dtype="<f8", count=3 * n + 2, offset=self._q)
             return JointStateView(Header(Stamp(sec, nanosec), ""), self._names, values[:n], values[n + 1:2 * n + 1],
                                   values[2 * n + 2:3 * n + 2])
         return decode_joint_state(data)
@@ -375,13 +376,14 @@ class PressureDecoder:
 
     def __init__(self, n_joints: int) -> None:
         self._frame = PressureEncoder(n_joints).frame
+        self._at = self._frame.value_at[0]
         self._layout = Layout([Dimension(*d) for d in pressure_layout(n_joints)], 0)
         self._size = 2 * n_joints
 
     def __call__(self, data: bytes) -> Float64MultiArrayView:
         if self._frame.matches(data):
             return Float64MultiArrayView(self._layout, np.frombuffer(data, dtype="<f8", count=self._size,
-                                                                    offset=self._frame.value_at[0]))
+                                                                    offset=self._at))
         return decode_float64_multiarray(data)
 
     def accepted(self, data: bytes) -> tuple[float, ...] | None:

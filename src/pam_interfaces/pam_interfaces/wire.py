@@ -117,10 +117,10 @@ class Frame:
         size = max(offsets) + 8 if len(offsets) else len(template)
         if size > len(template) or min(offsets, default=0) < 0 or stamp_at + 8 > size:
             raise ValueError(f"a frame's stamp and values must lie in its template of {len(template)} bytes")
-        free = bytearray(b"\x01" * size)  # 1 where the template's byte is constant
-        for start, width in [(stamp_at, 8)] * (stamp_at >= 0) + [(a, 8) for a in offsets]:
-            free[start:start + width] = bytes(width)
-        self.template, self.fixed, self.at = bytes(template), bytes(free), offsets
+        constant = bytearray(b"\x01" * size)  # 1 where the template's byte is constant, 0 for the stamp and values
+        for start in [stamp_at] * (stamp_at >= 0) + list(offsets):
+            constant[start:start + 8] = bytes(8)
+        self.template, self.fixed, self.at = bytes(template), bytes(constant), offsets
         self.size, self.count, self.part, self.stamp_at = size, len(offsets), part, stamp_at
         self.buf = bytearray(template)
 
