@@ -152,7 +152,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), n=st.integers(1, 4), sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 10**9 - 1))
 def test_the_fixed_layout_encoders_write_rclpy_bytes_from_any_input_form(data, n, sec, nanosec):
-    """JointStateEncoder and PressureEncoder: arrays, views, lists, big-endian give the bytes of serialize_message."""
+    """JointStateEncoder, PressureEncoder: arrays, views, strided, lists, big-endian give serialize_message's bytes."""
     from pam_interfaces.layout import pack_pressures
 
     joint_names = [f"joint{i + 1}" for i in range(n)]
@@ -160,7 +160,8 @@ def test_the_fixed_layout_encoders_write_rclpy_bytes_from_any_input_form(data, n
     want = serialization.serialize_message(joint_state("", joint_names, q, qd, effort, sec, nanosec))
     pad = padding(cdr.encode_joint_state, joint_names, q, qd, effort, sec, nanosec)
     encode = cdr.JointStateEncoder(joint_names)
-    for form in (np.array, list, lambda v: np.array(v)[::-1][::-1], lambda v: np.array(v, dtype=">f8")):
+    for form in (np.array, list, lambda v: np.array(v)[::-1][::-1], lambda v: np.repeat(np.array(v), 2)[::2],
+                 lambda v: np.array(v, dtype=">f8")):
         assert_same_bytes(encode(form(q), form(qd), form(effort), sec, nanosec), want, pad)
     p = data.draw(st.lists(finite, min_size=2 * n, max_size=2 * n))
     want = serialization.serialize_message(pack_pressures(p))

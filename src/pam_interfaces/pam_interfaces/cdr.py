@@ -300,8 +300,8 @@ class JointStateEncoder:
             raise MessageError("the joint state encoder writes velocities and efforts: both are needed")
         data = _pack(self.frame, q, qd, effort, sec, nanosec)
         if data is None:
-            q, qd, effort = pack_joint_state_checks(self._n, q, qd, effort)  # converted, or the error
-            data = self.frame.pack(q, qd, effort, sec, nanosec)
+            checked = pack_joint_state_checks(self._n, q, qd, effort)  # converted, or the error
+            data = self.frame.pack(*map(np.ascontiguousarray, checked), sec, nanosec)  # a strided view is copied
         return data
 
 
