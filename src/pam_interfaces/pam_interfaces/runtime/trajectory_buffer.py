@@ -134,22 +134,19 @@ class TrajectoryBuffer:
         if size == 0:
             return Coverage.EMPTY
         j = self._next
-        if (j < size and abs(t.item(j) - t_s) <= tol and (j == 0 or t.item(j - 1) < t_s - tol)
+        if not (j < size and abs(t.item(j) - t_s) <= tol and (j == 0 or t.item(j - 1) < t_s - tol)
                 and (j + 1 == size or t.item(j + 1) > t_s + tol)):
+            i = int(t.searchsorted(t_s))  # the method: the np.searchsorted wrapper costs more than the search
+            j = next((k for k in (i - 1, i) if 0 <= k < size and abs(t[k] - t_s) <= tol), None)
+        if j is not None:
             out[:] = self._rows[j]
             self._next = j + 1
             return Coverage.EXACT
-        i = int(t.searchsorted(t_s))  # the method: the np.searchsorted wrapper costs more than the search
-        for j in (i - 1, i):
-            if 0 <= j < size and abs(t[j] - t_s) <= tol:
-                out[:] = self._rows[j]
-                self._next = j + 1
-                return Coverage.EXACT
         if i == 0:
             out[:self._n] = self._rows[0, :self._n]
             out[self._n:] = 0.0
             return Coverage.BEFORE
-        if i == t.size:
+        if i == size:
             return Coverage.AFTER
         w = (t_s - t[i - 1]) / (t[i] - t[i - 1])
         out[:] = (1.0 - w) * self._rows[i - 1] + w * self._rows[i]
