@@ -506,7 +506,8 @@ def test_the_kernel_split_of_one_arm_is_muscle_pressures_bit_for_bit(limits):
         dp = rng.normal(0.0, 3e5, 3)
         dp[rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0, 2.5e5])
         p0 = rng.uniform(1e5, 5e5, (3, 2))
-        want = muscle_pressures(dp, p0, limits)
+        with np.errstate(invalid="ignore"):  # ±inf − ±inf in the reference's lost torque is the case under test
+            want = muscle_pressures(dp, p0, limits)
         law = make_controller("afftsmc", NominalModel(man, p0)).native_law()
         out = np.asarray(PressureSplit().in_kernel(limits).pressures(law, dp))
         got = (out[:6].reshape(3, 2), out[12:])

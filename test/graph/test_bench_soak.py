@@ -19,6 +19,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_soak.py"
+LATE_MATCH_MESSAGES = 200  # 1 s at the smoke run's 200 Hz
 
 
 @pytest.mark.slow
@@ -27,10 +28,12 @@ def test_the_soak_smoke_run_records_every_published_message():
     assert proc.returncode == 0, proc.stderr[-2000:]
     values = dict(re.findall(r"^BENCH soak\.(\S+) (\S+) ", proc.stdout, re.M))
     # every message from the first the recorder could get on (a volatile writer matched a few ms after its
-    # first messages gives none of those); the recorder matches within 0.15 s, 30 messages at 200 Hz
+    # first messages gives none of those). The recorder matches a writer within about 0.15 s on a quiet
+    # host and 0.16 s was seen on a loaded one; a missing discovery profile made it 3 s (600 messages).
+    # The bound, 1 s of messages, keeps that failure and leaves room for a loaded host.
     for topic in ("pressure_commands", "joint_states"):
         published, early = int(values[f"{topic}_200hz_10s_published"]), int(values[f"{topic}_200hz_10s_before_match"])
-        assert published > 0 and early <= 30, proc.stdout
+        assert published > 0 and early <= LATE_MATCH_MESSAGES, proc.stdout
         assert int(values[f"{topic}_200hz_10s_in_bag"]) + early == published, proc.stdout
     assert int(values["recorder_200hz_10s_lost"]) == 0, proc.stdout
     assert int(values["bag_200hz_10s_files"]) >= 2, proc.stdout  # split every 4 s
