@@ -33,11 +33,11 @@ try:
 except ImportError:  # run from a checkout without installing
     sys.path[:0] = [str(ROOT / "src" / p) for p in ("pam_model", "pam_controller", "pam_sim")]
 
-from bench_control import per_call_us  # noqa: E402  (bench/ is the script's directory)
 from pam_controller.allocation import PressureSplit, allocate  # noqa: E402
 from pam_controller.command import command  # noqa: E402
 from pam_controller.valves import muscle_pressures  # noqa: E402
 from pam_sim.scenario import load_scenario  # noqa: E402
+from probe.steps import per_call_us  # noqa: E402  (bench/ is the script's directory)
 
 RATIO_TARGET = 1.5
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Batch-simulation throughput (prints figures; never fails on timing).
 
-    python bench/bench_batch.py [--runs 1000] [--duration 10] [--workers N] [--repeats 4]
+    python bench/bench_batch.py [--runs 1000] [--duration 10] [--workers N] [--repeats 4] [--ab TREE [--ab-runs 2]]
 
 1. One 10 s paper run through ``Scenario.run`` (signals stored) and through the batch runner.
 2. ``--runs`` Monte-Carlo runs of the paper scenario (mass ± 20 %, disturbance × U[0, 2], random
@@ -20,6 +20,11 @@
    the batch is written; it is printed beside the batch's speed-up, not as its ceiling (the
    batch's compiled loop overlaps better on shared cores than the interpreter's).
 
+5. With ``--ab TREE`` (another pam_arm source tree, e.g. one from before the kernel): the same
+   ``--runs`` batch in ``--ab-runs`` child processes of each tree, alternated, and this tree's
+   speed-up over the other. The batch target as a ratio in one run: :data:`SPEEDUP_OVER_TREE_TARGET`,
+   21.9 s measured before the kernel (quiet) to 5 s.
+
 Figures are printed as ``BENCH name value unit`` lines (bench/README.md).
 """
 from __future__ import annotations
@@ -27,6 +32,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+from pathlib import Path
 import resource
 import statistics
 import time
@@ -35,9 +41,24 @@ from pam_interfaces.runtime.config_file import default_config_path
 from pam_sim.scenario import load_scenario
 from pam_sim.studies.batch import Draws, monte_carlo_draws, run_batch
 from pam_sim.studies.executors import default_workers
+from probe.trees import alternated, tree_problem
 
 TARGET_S = 5.0
 SPEEDUP_TARGET = 1.8
+SPEEDUP_OVER_TREE_TARGET = 21.9 / TARGET_S
+"""1,000 × 10 s before the kernel (21.9 s, quiet) to the target, as a ratio in one run."""
+BATCH_RUN = """\
+import sys, time
+from pathlib import Path
+from pam_sim.scenario import load_scenario
+from pam_sim.studies.batch import monte_carlo_draws, run_batch
+sc = load_scenario(Path(sys.argv[1])).replace(duration_s={duration}, rate_hz=1000.0, scheme="sampled")
+draws = monte_carlo_draws(sc, {runs}, seed=0)
+start = time.perf_counter()
+run_batch(sc, draws)
+print(time.perf_counter() - start)
+"""
+"""A child's wall time [s] of the Monte-Carlo batch on the configuration ``argv[1]`` (default workers)."""
 
 
 def bench(name: str, value: float, unit: str) -> None:
@@ -85,7 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="run length [s] (default 10)")
     parser.add_argument("--workers", type=int, default=default_workers(), help="processes for the speed-up figure")
     parser.add_argument("--repeats", type=int, default=4, help="alternated one-process/worker pairs (default 4)")
+    parser.add_argument("--ab", type=Path, metavar="TREE",
+                        help="another pam_arm source tree: its batch alternated with this tree's in child processes")
+    parser.add_argument("--ab-runs", type=int, default=2, help="child processes of each tree with --ab (default 2)")
     args = parser.parse_args(argv)
+    if tree_problem(args.ab) or args.ab_runs < 1:
+        parser.error(f"--ab {tree_problem(args.ab)}" if tree_problem(args.ab) else "--ab-runs must be >= 1")
 
     scenario = load_scenario(default_config_path()).replace(duration_s=args.duration, rate_hz=1000.0, scheme="sampled")
     steps = scenario.settings.samples
@@ -140,6 +166,14 @@ def main(argv: list[str] | None = None) -> int:
           f"ratio (one-process CPU / (workers' CPU / {args.workers} + pool); target >= {SPEEDUP_TARGET:g})")
     bench(f"batch.host_python_loop_speedup_{args.workers}_processes", statistics.median(host),
           f"ratio (no shared data; median of {args.repeats}, alternated with the pairs above)")
+    if args.ab is not None:
+        code = BATCH_RUN.format(duration=args.duration, runs=args.runs)
+        this, other = alternated(args.ab.resolve(), code, default_config_path(), args.ab_runs, "the batch")
+        note = f"median of {args.ab_runs} processes, alternated"
+        bench(f"batch.runs_{label}_this_wall", this, f"s ({note})")
+        bench(f"batch.runs_{label}_tree_wall", other, f"s ({args.ab.resolve()}, {note})")
+        bench(f"batch.runs_{label}_speedup_over_tree", other / this,
+              f"ratio (target >= {SPEEDUP_OVER_TREE_TARGET:.3g} over the tree before the kernel)")
     return 0
 
 

@@ -45,32 +45,12 @@ from pam_sim.metrics import ise_deg2s  # noqa: E402
 from pam_sim.plant import rk4  # noqa: E402
 from pam_sim.scenario import Scenario, load_scenario  # noqa: E402
 from pam_sim.simulate import simulate  # noqa: E402
+from probe.steps import per_call_us, scattered_states  # noqa: E402  (bench/ is the script's directory)
 
 STEP_TARGET_US = {2: 2.0}
 """Target of one controller period [µs] by joint count (3 links: a figure without a target)."""
 RUN_TARGET_S = {"sampled": 0.04, "continuous": 0.06}
 """Targets of the 10 s paper scenario [s]: sampled at 1 kHz, and continuous (LSODA, rtol 1e-6)."""
-
-
-def scattered_states(sc: Scenario, count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, list]:
-    """``count`` (q [rad], q̇ [rad/s], reference) triples near the scenario's trajectory."""
-    rng = np.random.default_rng(seed)
-    times = rng.uniform(0.0, sc.settings.duration_s, count)
-    refs = [sc.reference(t) for t in times]
-    q = np.array([r.q for r in refs]) + rng.normal(0.0, 0.02, (count, sc.dof))
-    qd = np.array([r.qd for r in refs]) + rng.normal(0.0, 0.1, (count, sc.dof))
-    return q, qd, refs
-
-
-def per_call_us(calls) -> np.ndarray:
-    """Wall time of each zero-argument call [µs]."""
-    out = np.empty(len(calls))
-    clock = time.perf_counter_ns
-    for i, call in enumerate(calls):
-        start = clock()
-        call()
-        out[i] = (clock() - start) * 1e-3
-    return out
 
 
 def reference_loop_us() -> float:

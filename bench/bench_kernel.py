@@ -15,7 +15,10 @@ In one run, each figure beside its target and, where the machine may be loaded, 
   over the tree before the kernel);
 * ``kernel.loop_only_cpu``: :func:`pam_model.kernel.run` alone (no recording into arrays);
 * ``kernel.controller_step_us``: median of one controller period as the node runs it, on the buffers
-  of a :class:`~pam_controller.period.ControlPeriod` with its inputs written in (target ≤ 2 µs);
+  of a :class:`~pam_controller.period.ControlPeriod` with its inputs written in (target ≤ 2 µs;
+  :mod:`probe.steps`); with ``--ab TREE`` also its median in child processes of each tree,
+  alternated, and the speed-up over the other (target ≥ 7.3/2: 7.3 µs measured before the kernel,
+  quiet, to the 2 µs target, as a ratio in one run);
   ``kernel.controller_period_us`` of the kernel call inside it and ``kernel.controller_command_us``
   of the numpy API ``pam_controller.command.command`` (new arrays in and out);
 * ``kernel.import_ms``: what importing the kernel adds to a node's start (``-X importtime`` self
@@ -30,7 +33,6 @@ import argparse
 from pathlib import Path
 import re
 import resource
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -39,15 +41,17 @@ import time
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-from bench_control import per_call_us  # noqa: E402  (bench/ is the script's directory)
 from pam_controller.command import command  # noqa: E402
-from pam_controller.period import ControlPeriod  # noqa: E402
 from pam_model import native  # noqa: E402
 from pam_sim.scenario import load_scenario  # noqa: E402
 from pam_sim.simulate import kernel_run  # noqa: E402
+from probe.steps import STEP_RUN, controller_step_us, per_call_us, scattered_states  # noqa: E402
+from probe.trees import alternated, tree_problem  # noqa: E402
 
 RUN_TARGET_S = 0.040
 STEP_TARGET_US = 2.0
+STEP_SPEEDUP_TARGET = 7.3 / STEP_TARGET_US
+"""The step's target as a ratio in one run: 7.3 µs before the kernel (quiet) to 2 µs."""
 IMPORT_TARGET_MS = 30.0
 PAPER_TARGET_S = 9.0
 """The whole study's target [s]: 5x faster than the numpy float path's 44.8 s (its best, quiet)."""
@@ -84,32 +88,24 @@ print(best)
 """A child process's best CPU [s] of three continuous 10 s runs of the configuration ``argv[1]``."""
 
 
-def continuous_ab(tree: Path, runs: int) -> None:
-    """Time the continuous paper run in ``runs`` child processes of this tree and of ``tree``, alternated.
+def tree_ab(tree: Path, runs: int, steps: int) -> None:
+    """Time the continuous paper run and the controller step in ``runs`` child processes of this tree and of ``tree``.
 
-    Prints each tree's median best CPU and this tree's speed-up over ``tree``.
+    Alternated (:func:`probe.trees.alternated`); prints each tree's median and this tree's speed-up over ``tree``.
     """
-    from probe.graph import tree_config, tree_environment
-
-    config = ROOT / "config" / "paper.yaml"
-    sides = {"this": (None, config), "tree": (tree_environment(tree), tree_config(tree, config))}
-    cpu: dict[str, list[float]] = {"this": [], "tree": []}
-    for i in range(2 * runs):
-        side = "tree" if i % 2 == 0 else "this"
-        env, path = sides[side]
-        done = subprocess.run([sys.executable, "-c", CONTINUOUS_RUN, str(path)], env=env, capture_output=True,
-                              text=True)
-        if done.returncode != 0:
-            last = (done.stderr.strip().splitlines() or ["no output"])[-1]
-            where = tree if side == "tree" else ROOT
-            raise SystemExit(f"bench_kernel.py: the continuous run of {where} failed: {last}")
-        cpu[side].append(float(done.stdout.split()[-1]))
-    this, other = statistics.median(cpu["this"]), statistics.median(cpu["tree"])
     note = f"median of {runs} processes, alternated"
+    config = ROOT / "config" / "paper.yaml"
+    this, other = alternated(tree, CONTINUOUS_RUN, config, runs, "the continuous run")
     bench("kernel.paper_10s_continuous_this_cpu", this, "s", note)
     bench("kernel.paper_10s_continuous_tree_cpu", other, "s", f"{tree}, {note}")
     bench("kernel.paper_10s_continuous_speedup_over_tree", other / this, "ratio",
           "target >= 2 over the tree before the kernel")
+    code = STEP_RUN.format(bench=str(ROOT / "bench"), steps=steps)
+    this, other = alternated(tree, code, config, runs, "the controller step")
+    bench("kernel.controller_step_this_us", this, "us", note)
+    bench("kernel.controller_step_tree_us", other, "us", f"{tree}, {note}")
+    bench("kernel.controller_step_speedup_over_tree", other / this, "ratio",
+          f"target >= {STEP_SPEEDUP_TARGET:g} over the tree before the kernel")
 
 
 def import_ms() -> float:
@@ -130,11 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=5000, help="controller periods timed")
     parser.add_argument("--no-paper", dest="paper", action="store_false", help="skip timing the `pam-arm paper` study")
     parser.add_argument("--ab", type=Path, metavar="TREE",
-                        help="another pam_arm source tree: continuous runs alternated with this one's")
+                        help="another pam_arm source tree: continuous runs and controller steps alternated "
+                             "with this one's")
     parser.add_argument("--ab-runs", type=int, default=3, help="child processes of each tree with --ab (default 3)")
     args = parser.parse_args(argv)
-    if args.ab is not None and not (args.ab / "src" / "pam_sim").is_dir():
-        parser.error(f"--ab {args.ab}: not a pam_arm source tree (no src/pam_sim)")
+    if tree_problem(args.ab):
+        parser.error(f"--ab {tree_problem(args.ab)}")
     if args.ab_runs < 1:
         parser.error(f"--ab-runs must be >= 1, got {args.ab_runs}")
     print(f"kernel: {native.describe()}", flush=True)
@@ -160,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     bench("kernel.paper_10s_continuous_wall", wall, "s")
     bench("kernel.paper_10s_continuous_cpu", cpu, "s")
     if args.ab is not None:
-        continuous_ab(args.ab.resolve(), args.ab_runs)
+        tree_ab(args.ab.resolve(), args.ab_runs, args.steps)
 
     plant, ctrl = sc.build_plant(), sc.build_controller()
     k = native.kernel
@@ -174,26 +171,13 @@ def main(argv: list[str] | None = None) -> int:
                                   sc.settings.samples + 1, 1, np.zeros(0), record))
     bench("kernel.loop_only_cpu", loop, "s", f"{loop / (sc.settings.samples + 1) * 1e6:.3g} us/step")
 
-    rng = np.random.default_rng(0)
-    times = rng.uniform(0.0, 10.0, args.steps)
-    refs = [sc.reference(t) for t in times]
-    q = np.array([r.q for r in refs]) + rng.normal(0.0, 0.02, (args.steps, sc.dof))
-    qd = np.array([r.qd for r in refs]) + rng.normal(0.0, 0.1, (args.steps, sc.dof))
-    dt, limits = sc.settings.period, sc.control.limits
-    period = ControlPeriod(ctrl, dt, limits, sc.control.split)
-    states = np.concatenate((q, qd), axis=1)
-    measured = states.tolist()  # the node reads floats from the state's bytes
-
-    def node_step(i: int) -> None:  # what the controller node does per period (its inputs into the buffers)
-        period.measured(measured[i])
-        period.desired(refs[i])
-        period()
-
-    step = per_call_us([lambda i=i: node_step(i) for i in range(args.steps)])
+    step = controller_step_us(ROOT / "config" / "paper.yaml", args.steps)
     bench("kernel.controller_step_us", float(np.median(step)), "us",
           f"ControlPeriod with its inputs written, target <= {STEP_TARGET_US:g}")
+    q, qd, refs = scattered_states(sc, args.steps)
+    dt, limits = sc.settings.period, sc.control.limits
     n = sc.dof
-    inner_period = k.Period(ctrl.native_law(), split, states[0].copy(), np.concatenate(refs[0]),
+    inner_period = k.Period(ctrl.native_law(), split, np.concatenate((q[0], qd[0])), np.concatenate(refs[0]),
                             np.array(ctrl.gamma, dtype=float), np.empty(4 * n), np.empty(5 * n))
     inner = per_call_us([lambda: inner_period.run(dt)] * args.steps)
     bench("kernel.controller_period_us", float(np.median(inner)), "us", "the kernel call inside it")

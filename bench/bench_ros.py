@@ -61,9 +61,10 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from probe.estop import estop_latency_s  # noqa: E402
-from probe.graph import number, run_graph, tree_config, tree_environment  # noqa: E402
+from probe.graph import number, run_graph  # noqa: E402
 from probe.minimal import ping_pong  # noqa: E402  (no project code)
 from probe.realtime import fifo_granted, realtime  # noqa: E402
+from probe.trees import tree_config, tree_environment  # noqa: E402
 
 MIN_WINDOWS = 1
 """Full 1 s diagnostics windows a lockstep run needs (besides the partial first and last)."""

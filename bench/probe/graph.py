@@ -1,10 +1,9 @@
-"""The ROS graph as bench_ros.py and bench_kernel.py drive it: a run of the three nodes, another source tree.
+"""The ROS graph as bench_ros.py drives it: a run of the three nodes and their diagnostics.
 
-rclpy is imported inside :func:`run_graph` only, so the tree helpers import without ROS.
+rclpy is imported inside :func:`run_graph` only (another tree's environment: :mod:`probe.trees`).
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -63,18 +62,6 @@ def run_graph(config: Path, mode: str, duration_s: float, extra: dict, timeout_s
         node.destroy_node()
         rclpy.try_shutdown()
     return reports, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-
-
-def tree_environment(tree: Path) -> dict:
-    """Return the nodes' environment with the pam_arm packages of source tree ``tree`` first on the path."""
-    paths = [str(tree / "src" / pkg) for pkg in ("pam_sim", "pam_interfaces", "pam_controller", "pam_model")]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([*paths, os.environ.get("PYTHONPATH", "")])}
-
-
-def tree_config(tree: Path, config: Path) -> Path:
-    """Return the configuration of the same name in source tree ``tree`` (its own schema), else ``config``."""
-    own = tree / "config" / config.name
-    return own if own.is_file() else config
 
 
 def number(report: dict, key: str) -> float:

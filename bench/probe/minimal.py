@@ -7,7 +7,9 @@
   loop's QoS. With ``busy_s`` > 0 each side busy-waits half of it per message: a minimal
   lockstep whose compute is that of a project step.
 * :func:`minimal_loop`: a 1 kHz (any rate) steady-clock timer publishing a ``JointState`` to the
-  echo process, with the |tick interval − period| percentiles the simulator reports.
+  echo process, with the |tick interval − period| percentiles the simulator reports and the
+  fraction of periods whose ping the echo answered before the next tick (the echo returns the
+  ping's ``header.stamp.sec`` as its first value).
 
 Imports nothing of pam_arm: these are the floors the project's figures are compared with.
 """
@@ -49,8 +51,9 @@ def echo(busy_s: float) -> int:
     pub = node.create_publisher(Float64MultiArray, PONG, _qos())
     pong = Float64MultiArray(data=[3e5] * 4)
 
-    def answer(_msg) -> None:
+    def answer(msg) -> None:
         _busy(busy_s)
+        pong.data[0] = float(msg.header.stamp.sec)  # the ping's number
         pub.publish(pong)
 
     node.create_subscription(JointState, PING, answer, _qos())
@@ -146,17 +149,28 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
     ``ticks`` and ``jitter_p50_us``/``jitter_p99_us``/``jitter_max_us`` of |tick interval −
     period|; ``periods_beyond_catch_up``: the whole periods of each interval beyond ``catch_up``,
     summed (the periods a node that applies at most ``catch_up`` per tick would lose to these
-    gaps). ``priority`` > 0: both processes run under ``SCHED_FIFO`` at that priority meanwhile.
+    gaps); ``answered_fraction``: the ticks at which the echo's answer to the previous tick's ping
+    had arrived, over the periods from the first tick to the last (the controller's
+    ``answered_fraction`` with no project code). ``priority`` > 0: both processes run under
+    ``SCHED_FIFO`` at that priority meanwhile.
     """
     from rclpy.clock import Clock, ClockType
     from std_msgs.msg import Float64MultiArray
 
     session = _Session(0.0)
     ticks: list[float] = []
-    session.node.create_subscription(Float64MultiArray, PONG, lambda _msg: None, _qos())
+    last, answered = [-1], [0]  # the number of the newest answer; ticks that found their predecessor's
+
+    def on_pong(msg) -> None:
+        last[0] = int(msg.data[0])
+
+    session.node.create_subscription(Float64MultiArray, PONG, on_pong, _qos())
 
     def tick() -> None:
+        k = len(ticks)
+        answered[0] += k > 0 and last[0] == k - 1
         ticks.append(time.monotonic())
+        session.ping.header.stamp.sec = k
         session.pub.publish(session.ping)
 
     try:
@@ -181,8 +195,10 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
         raise RuntimeError("the minimal loop ticked less than twice")
     p50, p99 = np.percentile(dev, [50, 99])
     beyond = np.maximum(0.0, np.floor(intervals * rate_hz) - catch_up).sum()
+    periods = max(1.0, round((ticks[-1] - ticks[0]) * rate_hz))
     return {"ticks": float(len(ticks)), "jitter_p50_us": float(p50), "jitter_p99_us": float(p99),
-            "jitter_max_us": float(dev.max()), "periods_beyond_catch_up": float(beyond)}
+            "jitter_max_us": float(dev.max()), "periods_beyond_catch_up": float(beyond),
+            "answered_fraction": answered[0] / periods}
 
 
 if __name__ == "__main__":
