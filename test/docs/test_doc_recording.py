@@ -1,4 +1,6 @@
-"""The recorder's bounds docs/recording.md prints are the code's constants."""
+"""The bounds docs/recording.md and docs/nodes.md print are the code's constants."""
+import pytest
+
 from doc_figures import after
 from pam_sim.bags import writer
 from pam_sim.graph import record
@@ -19,8 +21,9 @@ def test_the_take_period():
     assert period.value * 1e-3 == record.TAKE_PERIOD_S  # printed in ms
 
 
-def test_the_teardown_bound():
+@pytest.mark.parametrize("doc", ["docs/recording.md", "docs/nodes.md"])
+def test_the_teardown_bound(doc):
     from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S
 
-    (limit,) = after("docs/recording.md", "gets at most `TEARDOWN_LIMIT_S` =", 1)
+    (limit,) = after(doc, "gets at most `TEARDOWN_LIMIT_S` =", 1)
     assert limit.value == TEARDOWN_LIMIT_S

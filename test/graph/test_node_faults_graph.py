@@ -2,9 +2,9 @@
 
 DDS on loopback, in the test run's ROS_DOMAIN_ID. The faults: a killed controller under
 ``pam-arm up``, a restarted lockstep simulator, a lockstep run under a CPU hog, a second
-commander beside a valve driver (restarts in a row: ``test_restart.py``). Verdicts are judged by
-message order and content; every wait is bounded and generous, every process (hogs included) is
-stopped in a finally.
+commander beside a valve driver, a ROS teardown that never ends (restarts in a row:
+``test_restart.py``). Verdicts are judged by message order and content; every wait is bounded
+and generous, every process (hogs included) is stopped in a finally.
 """
 import os
 import re
@@ -247,3 +247,43 @@ def test_a_node_whose_constructor_refuses_a_parameter_is_destroyed_before_the_co
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip() == "half_built: invalid parameter or configuration: amplitude_rad: 3 values for 2 joints"
     assert proc.stdout.strip() == "destroyed"
+
+
+HUNG_NODE_TEARDOWN = """
+import sys, threading
+import rclpy.node
+
+rclpy.node.Node.destroy_node = lambda self: threading.Event().wait()  # a middleware teardown that never ends
+from pam_sim.nodes.sim_node import main
+
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_node_whose_ros_teardown_never_ends_still_exits_after_its_close(tmp_path):
+    """SIGINT to a simulator whose ``destroy_node`` hangs: its close runs, one line says so, status 0 on time.
+
+    Checked with ``run_node``'s teardown unbounded (as before): the node never exits (the wait
+    below times out).
+    """
+    from pam_interfaces.runtime import discovery
+    from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S
+
+    log = tmp_path / "sim.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([sys.executable, "-c", HUNG_NODE_TEARDOWN, "--ros-args", "-p", "mode:=realtime"],
+                                stdout=out, stderr=subprocess.STDOUT)
+    try:
+        assert wait_for_text(log, "watchdog", proc, START_TIMEOUT_S), log.read_text()
+        proc.send_signal(signal.SIGINT)
+        status = proc.wait(timeout=TEARDOWN_LIMIT_S + 30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = log.read_text()
+    assert status == 0, text
+    assert "stopped: " in text, text  # its close ran: outputs safe, summary logged
+    assert "sim_node: the ROS teardown did not end within" in text and "Traceback" not in text, text
+    registry = discovery._read(discovery._registry_file(int(os.environ.get("ROS_DOMAIN_ID") or 0), None))
+    assert all(entry["pid"] != proc.pid for entry in registry.values()), registry  # its participant id given back

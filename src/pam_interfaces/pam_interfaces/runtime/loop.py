@@ -14,9 +14,12 @@ over a ``SingleThreadedExecutor``), survives a callback that raises
 (logged rate-limited, that message dropped), and shuts down cleanly on
 SIGINT/SIGTERM or when the node says it has finished (:class:`ManagedNode`). rclpy's own signal
 handlers are off: a signal only sets a :class:`~pam_interfaces.runtime.stop_signal.StopFlag`, so the node's
-``close`` (its summary logged) and ``destroy_node`` run on a live context and the context is shut
-down last; a second signal during that close changes nothing (no ``KeyboardInterrupt`` traceback,
-no ``Failed to publish log message to rosout``).
+``close`` (its outputs made safe, its summary logged) and ``destroy_node`` run on a live context and
+the context is shut down last; a second signal during that close changes nothing (no
+``KeyboardInterrupt`` traceback, no ``Failed to publish log message to rosout``). The middleware
+teardown after ``close`` (``destroy_node``, the context's shutdown) gets at most
+:data:`~pam_interfaces.runtime.stop_signal.TEARDOWN_LIMIT_S`: where it takes longer, the node says
+so in one line and exits with its status without it.
 
 rclpy is imported lazily (inside :func:`run_node`), so this module imports without ROS.
 """
@@ -37,7 +40,7 @@ from pam_interfaces.runtime.latency import request_slice
 from pam_interfaces.runtime.rate_limit import RateLimiter
 from pam_interfaces.runtime.scheduling import request_fifo
 from pam_interfaces.runtime.step_loop import StepLoop
-from pam_interfaces.runtime.stop_signal import StopFlag
+from pam_interfaces.runtime.stop_signal import TEARDOWN_LIMIT_S, StopFlag, bounded_teardown, end_now
 
 __all__ = [
     "EXIT_FAILURE",
@@ -194,6 +197,7 @@ def run_node(factory: type, name: str, args: Sequence[str] | None = None) -> int
         print(f"{name}: invalid command-line arguments: {exc}", file=sys.stderr, flush=True)
         return EXIT_INVALID
     node = loop = None
+    code = EXIT_INVALID  # the status the teardown ends with, should it not end in time
     try:
         try:
             node = _build(factory)
@@ -209,6 +213,7 @@ def run_node(factory: type, name: str, args: Sequence[str] | None = None) -> int
         # reach: a full collection over it took 38 ms (a slow machine), 8 periods at 200 Hz
         gc.freeze()
         _apply_priority(node, loop.lean)
+        code = EXIT_OK
         try:
             while rclpy.ok() and not node.finished and stop.signal is None:
                 try:
@@ -223,12 +228,15 @@ def run_node(factory: type, name: str, args: Sequence[str] | None = None) -> int
                 _linger(node, loop, stop)
         except (KeyboardInterrupt, ExternalShutdownException):
             return EXIT_OK
-        return int(node.exit_code) if node.finished else EXIT_OK
+        code = int(node.exit_code) if node.finished else EXIT_OK
+        return code
     finally:
         if loop is not None:
             loop.close()
         if node is not None:
             node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if not bounded_teardown(([node.destroy_node] if node is not None else []) + [rclpy.try_shutdown]):
+            print(f"{name}: the ROS teardown did not end within {TEARDOWN_LIMIT_S:g} s; exiting without it",
+                  file=sys.stderr, flush=True)
+            end_now(code)
         stop.ignore()  # a terminal's Ctrl-C and pam-arm up's own SIGINT both reach a node
