@@ -8,8 +8,8 @@
   lockstep whose compute is that of a project step.
 * :func:`minimal_loop`: a 1 kHz (any rate) steady-clock timer publishing a ``JointState`` to the
   echo process, with the |tick interval − period| percentiles the simulator reports and the
-  fraction of periods whose ping the echo answered before the next tick (the echo returns the
-  ping's ``header.stamp.sec`` as its first value).
+  fraction of periods whose ping the echo answered (the echo returns its count of answers as
+  the pong's first value).
 
 Imports nothing of pam_arm: these are the floors the project's figures are compared with.
 """
@@ -49,11 +49,11 @@ def echo(busy_s: float) -> int:
     rclpy.init()
     node = rclpy.create_node("bench_echo")
     pub = node.create_publisher(Float64MultiArray, PONG, _qos())
-    pong = Float64MultiArray(data=[3e5] * 4)
+    pong = Float64MultiArray(data=[0.0] + [3e5] * 3)
 
-    def answer(msg) -> None:
+    def answer(_msg) -> None:
         _busy(busy_s)
-        pong.data[0] = float(msg.header.stamp.sec)  # the ping's number
+        pong.data[0] += 1.0  # the pings answered so far
         pub.publish(pong)
 
     node.create_subscription(JointState, PING, answer, _qos())
@@ -149,9 +149,10 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
     ``ticks`` and ``jitter_p50_us``/``jitter_p99_us``/``jitter_max_us`` of |tick interval −
     period|; ``periods_beyond_catch_up``: the whole periods of each interval beyond ``catch_up``,
     summed (the periods a node that applies at most ``catch_up`` per tick would lose to these
-    gaps); ``answered_fraction``: the ticks at which the echo's answer to the previous tick's ping
-    had arrived, over the periods from the first tick to the last (the controller's
-    ``answered_fraction`` with no project code). ``priority`` > 0: both processes run under
+    gaps); ``answered_fraction``: the pings the echo answered (its count in the newest pong) over
+    the periods from the first tick to the last, as the controller's ``answered_fraction`` counts
+    its commands over the periods its states span (a ping replaced in the echo's depth-1 reader
+    before it was taken goes unanswered). ``priority`` > 0: both processes run under
     ``SCHED_FIFO`` at that priority meanwhile.
     """
     from rclpy.clock import Clock, ClockType
@@ -159,18 +160,15 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
 
     session = _Session(0.0)
     ticks: list[float] = []
-    last, answered = [-1], [0]  # the number of the newest answer; ticks that found their predecessor's
+    answered = [0.0]  # the echo's count of answers in the newest pong
 
     def on_pong(msg) -> None:
-        last[0] = int(msg.data[0])
+        answered[0] = max(answered[0], msg.data[0])
 
     session.node.create_subscription(Float64MultiArray, PONG, on_pong, _qos())
 
     def tick() -> None:
-        k = len(ticks)
-        answered[0] += k > 0 and last[0] == k - 1
         ticks.append(time.monotonic())
-        session.ping.header.stamp.sec = k
         session.pub.publish(session.ping)
 
     try:
@@ -181,10 +179,14 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
                     _schedule(pid, os.SCHED_FIFO, priority)
             except PermissionError as exc:
                 print(f"minimal loop: SCHED_FIFO {priority} refused ({exc.strerror}); normal priority", file=sys.stderr)
-        session.node.create_timer(1.0 / rate_hz, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        timer = session.node.create_timer(1.0 / rate_hz, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             session.executor.spin_once(timeout_sec=0.1)
+        timer.cancel()
+        settle = time.monotonic() + 1.0  # the last answers on their way
+        while time.monotonic() < settle:
+            session.executor.spin_once(timeout_sec=0.05)
     finally:
         if priority > 0:
             _schedule(os.getpid(), os.SCHED_OTHER, 0)
@@ -198,7 +200,7 @@ def minimal_loop(rate_hz: float, seconds: float, priority: int = 0, catch_up: in
     periods = max(1.0, round((ticks[-1] - ticks[0]) * rate_hz))
     return {"ticks": float(len(ticks)), "jitter_p50_us": float(p50), "jitter_p99_us": float(p99),
             "jitter_max_us": float(dev.max()), "periods_beyond_catch_up": float(beyond),
-            "answered_fraction": answered[0] / periods}
+            "answered_fraction": min(answered[0], len(ticks)) / periods}
 
 
 if __name__ == "__main__":

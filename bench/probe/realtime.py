@@ -75,7 +75,7 @@ def realtime(args: argparse.Namespace, label: str = "") -> None:
     print(f"BENCH ros.minimal_loop_{rate}_periods_beyond_catch_up {floor['periods_beyond_catch_up']:.6g} periods "
           f"(its gaps' whole periods beyond {MAX_CATCH_UP}: what the simulator's catch-up would lose to them)")
     print(f"BENCH ros.minimal_loop_{rate}_answered_fraction {floor['answered_fraction']:.4g} ratio "
-          "(the echo's answer before the next tick, over the periods: the host's ceiling for the controller's)")
+          "(pings the echo answered over the periods, no project code: the controller's figure on a bare pair)")
     ratio = number(last, "jitter_p99_us") / floor["jitter_p99_us"]
     print(f"BENCH ros.realtime_{rate}_jitter_p99_over_minimal {ratio:.4g} ratio (target <= 2)")
     if args.ab:
