@@ -4,10 +4,12 @@ Every pressure command the controller published is in the bag, no gap in any pub
 sequence numbers, and the split, compressed bag reads back in the stock rosbags reader with the
 recorder's counts. Only counts are judged, never speed or memory (the benchmark reports those).
 
-The states check fails without the nodes' discovery profile (checked by naming a profile file
-without the longer initial announcements, which the nodes then use): the recorder then matched
-the simulator 3 s late in 4 of 7 runs and held about 1,250 of 1,880 states; the test failed in
-1 of 3 runs of its own. A check of a race: it fails often, not always, without the fix.
+The states check fails without the discovery settings of the nodes' profile (checked by naming a
+copy of the profile without its 30 initial announcements and its 0.5 s lease announcement, which
+the nodes then use): the recorder then matched the simulator about 3 s late (548 and 598 states
+before the match) in 2 of 4 runs. Without the initial announcements alone, the 0.5 s lease
+announcement bounds the match at about 0.5 s (83 and 100 states, then 0). A check of a race: it
+fails often, not always, without the fix.
 """
 from pathlib import Path
 import re
