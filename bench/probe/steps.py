@@ -61,10 +61,12 @@ def controller_step_us(config: Path | str, count: int) -> np.ndarray:
         return per_call_us([lambda i=i: command(ctrl, q[i], qd[i], refs[i], dt, limits) for i in range(count)])
     period = ControlPeriod(ctrl, dt, limits, sc.control.split)
     measured = np.concatenate((q, qd), axis=1).tolist()  # the node reads floats from the state's bytes
+    rows = [np.concatenate(ref) for ref in refs]  # a trajectory buffer's rows (q, q̇, q̈)
+    reference = period.reference
 
     def node_step(i: int) -> None:
         period.measured(measured[i])
-        period.desired(refs[i])
+        reference[:] = rows[i]  # as the node's buffer lookup copies an exact point into it
         period()
 
     return per_call_us([lambda i=i: node_step(i) for i in range(count)])

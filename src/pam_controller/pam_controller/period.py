@@ -3,8 +3,9 @@
 :func:`~pam_controller.command.command` takes numpy arrays and returns new ones (the readable
 API). :class:`ControlPeriod` runs the same period, :class:`pam_model.kernel.Period`, on float64
 buffers bound once: the caller writes the measured state and the reference sample into
-:attr:`~ControlPeriod.state` and :attr:`~ControlPeriod.reference` (:meth:`~ControlPeriod.measured`,
-:meth:`~ControlPeriod.desired` from floats) and reads the results from views
+:attr:`~ControlPeriod.state` (:meth:`~ControlPeriod.measured` from floats) and
+:attr:`~ControlPeriod.reference` (the controller node through its trajectory buffer's
+``sample_into``) and reads the results from views
 of the output buffers that each call refills, so a period makes no numpy allocation. γ is the
 controller's own array, advanced in place. Where the kernel does not apply (no float form of
 the model) or declines the state (outside the muscles' geometry), the numpy path answers into the
@@ -57,15 +58,11 @@ class ControlPeriod:
         self.saturation = self._alloc[4 * n:]
         """Per joint sign of the torque the command could not give (+1 less, −1 more, 0 none): a view."""
         self._bound: tuple[object, np.ndarray, object] | None = None  # (law, γ array, kernel period)
-        self._pack_state, self._pack_reference = (struct.Struct(f"<{k * n}d").pack_into for k in (2, 3))
+        self._pack_state = struct.Struct(f"<{2 * n}d").pack_into
 
     def measured(self, values: Sequence[float]) -> None:
         """Write the measured q [rad] then q̇ [rad/s] (the first 2n of ``values``, floats) into :attr:`state`."""
         self._pack_state(self.state, 0, *values[:2 * self.n])
-
-    def desired(self, ref: Reference) -> None:
-        """Write the reference sample (q, q̇, q̈: float64 arrays of n) into :attr:`reference`."""
-        self._pack_reference(self.reference, 0, *ref.q.tolist(), *ref.qd.tolist(), *ref.qdd.tolist())
 
     @property
     def limits(self) -> PressureLimits:

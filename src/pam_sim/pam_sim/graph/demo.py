@@ -83,7 +83,7 @@ ATTEMPTS = 2
 STOP_S = 30.0
 """Wall time [s] each process gets to exit after SIGINT at the end of a run (``pam-arm up``: 5 s). The
 recorder closes its bag first and then shuts rclpy down, which on a loaded machine took longer than
-5 s (measured: killed after printing that the bag was closed); that teardown is now bounded
+5 s (measured: killed after printing that the bag was closed); that teardown is bounded
 (``stop_signal.TEARDOWN_LIMIT_S``, 5 s), so the recorder ends within about 6 s of its drain."""
 
 
