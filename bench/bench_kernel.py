@@ -163,11 +163,11 @@ def main(argv: list[str] | None = None) -> int:
     k = native.kernel
     x0 = plant.initial_state(sc.q0, sc.qd0, ctrl.model.p0)
     width = k.record_width(sc.dof, x0.size)
-    terms = k.vector(sc.reference.terms())
+    table = k.sinusoid_table(k.vector(sc.reference.terms()), np.arange(sc.settings.samples + 1) * sc.settings.period)
     split = sc.control.split.in_kernel(sc.control.limits)
     record = np.empty(width * (sc.settings.samples + 1))
     _, loop = timed(lambda: k.run(plant.native, ctrl.native_law(), split, np.array(x0),
-                                  np.array(ctrl.gamma, dtype=float), terms, np.zeros(0), sc.settings.period,
+                                  np.array(ctrl.gamma, dtype=float), table, sc.settings.period,
                                   sc.settings.samples + 1, 1, np.zeros(0), record))
     bench("kernel.loop_only_cpu", loop, "s", f"{loop / (sc.settings.samples + 1) * 1e6:.3g} us/step")
 

@@ -18,6 +18,7 @@ Both accept batched plants/controllers (leading axes on q0); signals are stored 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+import functools
 import time
 from types import ModuleType
 from typing import Any, Callable, Iterator, NamedTuple, Optional
@@ -294,20 +295,32 @@ def kernel_record(plant: Plant, controller: SlidingModeController, reference: Re
     if law is None:
         return None
     n, k, dt = plant.n, settings.samples + 1, settings.period
-    terms = reference.terms() if isinstance(reference, Sinusoid) else []
-    table = [] if terms else np.concatenate([np.concatenate(reference(i * dt)) for i in range(k)])
+    if isinstance(reference, Sinusoid):
+        table = _sinusoid_table(module, tuple(reference.terms()), dt, k)
+    else:
+        table = np.concatenate([np.concatenate(reference(i * dt)) for i in range(k)])
     x = np.array(x0, dtype=float)
     gamma = np.array(controller.gamma, dtype=float)
     record = np.empty((k, module.record_width(n, x.size)))
     bounds = [] if window is None else np.concatenate(window).astype(float)
     try:
-        done = module.run(plant_k, law, split.in_kernel(limits, module), x, gamma, module.vector(terms),
+        done = module.run(plant_k, law, split.in_kernel(limits, module), x, gamma,
                           np.asarray(table, dtype=float), dt, k, settings.substeps, np.asarray(bounds, dtype=float),
                           record.reshape(-1), sensors.encoder(np.ravel(x0[n:2 * n]), module))
     except ArithmeticError:
         return None
     controller.gamma = gamma
     return plant_k, record[:done]
+
+
+@functools.lru_cache(maxsize=1)
+def _sinusoid_table(module: ModuleType, terms: tuple, dt: float, count: int) -> np.ndarray:
+    """Return the kernel's reference rows (q, q̇, q̈ per sample, flat) of the sinusoid ``terms`` at t = i·dt [s].
+
+    For i < ``count``. The last table is kept: the runs of a batch share their reference, and a table
+    costs a run as much as the per-sample sinusoid it replaces. The kernel only reads it.
+    """
+    return np.asarray(module.sinusoid_table(module.vector(list(terms)), np.arange(count) * dt))
 
 
 def kernel_run(plant: Plant, controller: SlidingModeController, reference: ReferenceTrajectory, x0: np.ndarray,

@@ -142,17 +142,18 @@ class Encoder:
 
 @cython.ccall
 def run(plant: Plant, law: Law, split: Split, x: cython.double[::1], gamma: cython.double[::1],
-        terms: cython.double[::1], table: cython.double[::1], dt: cython.double, samples: cython.int,
+        table: cython.double[::1], dt: cython.double, samples: cython.int,
         substeps: cython.int, window: cython.double[::1], record: cython.double[::1],
         encoder: Encoder = None) -> cython.int:
     """Run the sampled-data loop (:func:`pam_sim.simulate.sampled_steps`) from state x and γ.
 
-    Both advanced in place: per sample i at t = i·T_s the reference (the sinusoid ``terms``, else row i
-    of ``table``), the measured q, q̇ (the ``encoder``'s reading, else the true ones), the law and
-    the split on them, one row of ``record`` (:func:`record_width`), the γ update and the plant's
-    hold (the last sample: its loads alone). With a ``window`` (lo (n), hi (n) [rad]) it stops before
-    the first sample whose state is not finite or could leave the window within two samples, and
-    returns its index; else returns ``samples``.
+    Both advanced in place: per sample i at t = i·T_s the reference (row i of ``table``: q, q̇, q̈, n
+    each; :func:`sinusoid_table` for a sinusoid), the measured q, q̇ (the ``encoder``'s reading, else
+    the true ones), the law and the split on them, one row of ``record`` (:func:`record_width`), the
+    γ update and the plant's hold (the last sample: its loads alone). With a ``window`` (lo (n), hi (n)
+    [rad]) it stops before the first sample whose state is not finite or could leave the window within
+    two samples, and returns its index; else returns ``samples``. A ``table`` or ``record`` too short
+    for ``samples`` raises ValueError.
     """
     n: cython.int = law.n
     nx: cython.int = plant.nx
@@ -160,17 +161,17 @@ def run(plant: Plant, law: Law, split: Split, x: cython.double[::1], gamma: cyth
     i: cython.int
     j: cython.int
     row: cython.Py_ssize_t
+    if len(table) < 3 * n * samples or len(record) < width * samples:
+        raise ValueError(f"run of {samples} samples: the reference table needs {3 * n * samples} values (has "
+                         f"{len(table)}), the record {width * samples} (has {len(record)})")
     ref: cython.double[::1] = zeros(3 * n)  # typed scratch: no buffer acquisition per sample
     out: cython.double[::1] = zeros(4 * n)
     alloc: cython.double[::1] = zeros(5 * n)
     seen: cython.double[::1] = zeros(2 * n)
     for i in range(samples):
         t = i * dt
-        if len(terms) > 0:
-            sinusoid(terms, t, ref)
-        else:
-            for j in range(3 * n):
-                ref[j] = table[i * 3 * n + j]
+        for j in range(3 * n):
+            ref[j] = table[i * 3 * n + j]
         if len(window) > 0 and leaves(n, nx, x, gamma, window, 2.0 * dt):
             return i
         row = cython.cast(cython.Py_ssize_t, i) * width
