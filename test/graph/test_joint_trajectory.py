@@ -23,9 +23,9 @@ import yaml
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from graph_harness import RECORDED_SHARE, START_TIMEOUT_S, stamped  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
-from test_ros_graph import RECORDED_SHARE, START_TIMEOUT_S, stamped  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from pam_controller.fixed_time import fixed_time_bound  # noqa: E402
@@ -219,7 +219,7 @@ def test_a_stamped_goal_gives_the_offline_run_in_lockstep(tmp_path, probe):
     """
     import dataclasses
 
-    from test_ros_graph import Graph, node_parameters
+    from graph_harness import Graph, node_parameters
 
     from pam_controller.valves import PressureLimits
     from pam_sim.commanded import CommandedPlan, Envelope, goal_from_message

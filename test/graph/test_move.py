@@ -14,8 +14,8 @@ import yaml
 
 pytest.importorskip("rclpy")
 
+from graph_harness import START_TIMEOUT_S  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from test_ros_graph import START_TIMEOUT_S  # noqa: E402
 
 from pam_interfaces import topics  # noqa: E402
 from pam_sim.graph.bringup import node_environment, stop_all  # noqa: E402

@@ -19,9 +19,9 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from graph_harness import LOCKSTEP_WATCHDOG_S, PAPER, START_TIMEOUT_S, graph, node_parameters, pam_arm_up, probe  # noqa: E402,F401
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_ros_graph import LOCKSTEP_WATCHDOG_S, PAPER, START_TIMEOUT_S, graph, node_parameters, pam_arm_up, probe  # noqa: E402,F401
 
 from pam_interfaces import topics  # noqa: E402
 from pam_interfaces.layout import pack_pressures  # noqa: E402

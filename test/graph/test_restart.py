@@ -37,8 +37,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from graph_harness import PAPER, START_TIMEOUT_S  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from test_ros_graph import PAPER, START_TIMEOUT_S  # noqa: E402
 
 from pam_controller.node import WAITED_LOG  # noqa: E402
 from pam_interfaces import topics  # noqa: E402

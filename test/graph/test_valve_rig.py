@@ -28,9 +28,9 @@ pytest.importorskip("pymodbus")
 pytest.importorskip("serial")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from graph_harness import START_TIMEOUT_S, node_parameters, stamped  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_ros_graph import START_TIMEOUT_S, node_parameters, stamped  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from pam_interfaces import topics  # noqa: E402

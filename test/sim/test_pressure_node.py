@@ -2,7 +2,7 @@
 
 Its callbacks are called directly with chosen steady times, so the verdicts do not depend on
 the machine's load. The same behaviour over DDS, with separate processes, is in
-test_ros_graph.py.
+test_ros_graph.py and test_ros_graph_faults.py.
 """
 from pathlib import Path
 
