@@ -1,14 +1,18 @@
 """Constraint-aware pressure allocation (pam_controller.allocation).
 
 Exact torque inside the envelope, limits respected, nearest achievable torque outside, the
-symmetric split unchanged.
+symmetric split unchanged; the symmetric split itself (eq 31), its clipping and its kernel form.
 """
+
+from pathlib import Path
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from law_cases import P0
 import numpy as np
 import pytest
 
+from pam_controller import NominalModel, make_controller
 from pam_controller.allocation import allocate, constrained_pressures
 from pam_controller.valves import PressureLimits, muscle_pressures
 from pam_model import PamManipulator
@@ -148,3 +152,46 @@ def test_one_arm_split_agrees_with_a_batch_of_one():
         batch = split(model, q[None], np.array([dp]), LIMITS)
         np.testing.assert_allclose(one.pressures, batch.pressures[0], rtol=1e-12, atol=1e-6)
         assert np.array_equal(one.saturation, batch.saturation[0])
+
+
+def test_valve_split_is_eq_31_per_muscle():
+    cmd = muscle_pressures(np.array([1e4, -2e4]), P0)
+    assert np.array_equal(cmd.pressures, [[3.6e5, 2.9e5], [3.0e5, 3.8e5]])
+    assert not np.any(cmd.clipped)
+
+
+def test_valve_clipping_is_reported():
+    dp = np.array([[4e5, 0.0], [-1e5, 1e3]])  # a batch of two
+    cmd = muscle_pressures(dp, P0, PressureLimits(0.0, 6e5))
+    assert np.all((cmd.pressures >= 0.0) & (cmd.pressures <= 6e5))
+    raw = P0 + dp[..., None] * np.array([1.0, -1.0])
+    assert np.array_equal(cmd.clipped, (raw < 0.0) | (raw > 6e5))
+    assert cmd.clipped.sum() == 2  # 7.5e5 → 6e5 and −1e5 → 0
+    assert np.array_equal(cmd.pressures[~cmd.clipped], raw[~cmd.clipped])
+
+
+def test_unlimited_valves_pass_everything_through():
+    cmd = muscle_pressures(np.array([-9e5, 9e5]), P0)
+    assert cmd.pressures.min() < 0 and not np.any(cmd.clipped)
+
+
+@pytest.mark.parametrize("limits", [PressureLimits(), PressureLimits(0.0, 6e5), PressureLimits(p_min=1e5),
+                                    PressureLimits(p_max=4e5)], ids=["none", "both", "min", "max"])
+def test_the_kernel_split_of_one_arm_is_muscle_pressures_bit_for_bit(limits):
+    from pam_controller.allocation import PressureSplit
+    from pam_model.config import load_config, manipulator_from_config
+
+    man = manipulator_from_config(load_config(Path(__file__).resolve().parents[2] / "config" / "three_link.yaml"))
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        dp = rng.normal(0.0, 3e5, 3)
+        dp[rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0, 2.5e5])
+        p0 = rng.uniform(1e5, 5e5, (3, 2))
+        with np.errstate(invalid="ignore"):  # ±inf − ±inf in the reference's lost torque is the case under test
+            want = muscle_pressures(dp, p0, limits)
+        law = make_controller("afftsmc", NominalModel(man, p0)).native_law()
+        out = np.asarray(PressureSplit().in_kernel(limits).pressures(law, dp))
+        got = (out[:6].reshape(3, 2), out[12:])
+        for a, b in zip(got, (want.pressures, want.saturation)):
+            assert np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b))
+        assert np.array_equal(out[6:12].reshape(3, 2) != 0.0, want.clipped)

@@ -1,43 +1,24 @@
 """Control laws (pam_controller).
 
-The reaching laws they are designed to impose, the nominal model of eq (43), the sampled/continuous
-interface, valve split, and input validation.
+The reaching laws they are designed to impose, the nominal model of eq (43) and the sampled/continuous
+interface. The anti-windup, the valve split and the input validation have modules of their own.
 """
-import copy
 import dataclasses
-from pathlib import Path
 
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from law_cases import FAST, KINDS, P0
 import numpy as np
 import pytest
-import yaml
 
-from pam_controller import (
-    CONTROLLERS,
-    Gains,
-    NominalModel,
-    PressureLimits,
-    Reference,
-    make_controller,
-    muscle_pressures,
-)
+from pam_controller import Gains, NominalModel, Reference, make_controller, muscle_pressures
 from pam_controller.adaptation import PAPER
-from pam_controller.config import controller_config, read_p0
-from pam_controller.sliding_mode import ANTI_WINDUP, CHATTER_LOOP_GAIN
+from pam_controller.config import controller_config
+from pam_controller.sliding_mode import CHATTER_LOOP_GAIN
 from pam_interfaces.runtime.config_file import default_config_path
 from pam_model import PamManipulator, load_config
 from pam_model.config import ConfigError
 from pam_sim.plant import Plant
-
-FAST = settings(max_examples=40, deadline=None)
-KINDS = sorted(CONTROLLERS)
-P0 = np.array([[3.5e5, 3.0e5], [3.2e5, 3.6e5]])  # deliberately unequal per muscle [Pa]
-
-
-@pytest.fixture(scope="module")
-def model():
-    return NominalModel(PamManipulator.paper(), P0)
 
 
 def angles(bound):
@@ -380,230 +361,3 @@ def test_batched_gains_equal_separate_controllers_bit_for_bit(model, kind):
         one = single.step(q[i], qd[i], ref, 1e-3)
         assert np.array_equal(out.dp[i], one.dp)
         assert np.array_equal(batch.gamma[i], single.gamma)
-
-
-# -- anti-windup (controller.anti_windup) ----------------------------------------------------
-# saturation sign per joint: +1 the muscles give less torque than asked, −1 more, 0 neither;
-# the switching term −γ tanh(s/φ_c) pushes against sign(s)
-HELD = [(1.0, -0.5), (-1.0, 0.5)]  # (saturation, s): the saturation opposes sign(s)
-FREE = [(1.0, 0.5), (-1.0, -0.5), (0.0, 0.5), (0.0, -0.5), (1.0, 0.0), (-1.0, 0.0)]  # s = 0: γ̇ = ρ|s| = 0
-
-
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize(("saturation", "s"), HELD + FREE)
-def test_conditional_anti_windup_holds_gamma_only_against_the_saturation(model, kind, saturation, s):
-    gains = Gains(gamma0=2.0, rho=4.0)
-    ctrl = make_controller(kind, model, gains, anti_windup="conditional", adaptation=PAPER)
-    surface, sat = np.array([s, 0.25]), np.array([saturation, 0.0])  # joint 2 never saturates
-    rate = ctrl.gamma_rate(surface, sat)
-    held = (saturation, s) in HELD
-    assert rate[0] == (0.0 if held else 4.0 * abs(s)) and rate[1] == 4.0 * 0.25
-    # the kernel (the continuous scheme's right-hand side, every sampled period) follows the same rule
-    assert np.asarray(ctrl.native_law().rates(surface, sat, [2.0, 2.0], 0.0)).tolist() == rate.tolist()
-    ctrl.adapt(surface, 0.5, sat)
-    assert list(ctrl.gamma) == [2.0 if held else 2.0 + 2.0 * abs(s), 2.5]
-    assert np.array_equal(ctrl.gamma_rate(surface), [4.0 * abs(s), 1.0])  # no saturation given: eq 47
-
-
-@pytest.mark.parametrize("kind", KINDS)
-def test_without_anti_windup_saturation_does_not_change_the_adaptation(model, kind):
-    ctrl = make_controller(kind, model, Gains(gamma0=2.0, rho=4.0), adaptation=PAPER)
-    assert ctrl.anti_windup == "none"
-    surface, sat = np.array([-0.5, 0.5]), np.array([1.0, -1.0])  # both opposed: conditional would hold both
-    assert np.array_equal(ctrl.gamma_rate(surface, sat), [2.0, 2.0])
-    ctrl.adapt(surface, 0.5, sat)
-    assert list(ctrl.gamma) == [3.0, 3.0]
-
-
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("as_list", [False, True])
-def test_one_arm_takes_the_float_path_and_a_batch_the_numpy_path(model, kind, as_list):
-    # sample() names the path: the successor γ + ρ|s|·dt comes only from the float path
-    ctrl = make_controller(kind, model, adaptation=PAPER)
-    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
-    form = (lambda x: x) if as_list else np.array
-    one, successor = ctrl.sample(form([0.3, 0.2]), form([0.0, 0.1]), ref, 1e-3)
-    assert successor is not None
-    batch, none = ctrl.sample(form([[0.3, 0.2], [0.1, -0.1]]), form([[0.0, 0.1], [0.2, 0.0]]), ref, 1e-3)
-    assert none is None and np.shape(batch.dp) == (2, 2)
-    np.testing.assert_allclose(batch.dp[0], one.dp, rtol=1e-12)
-
-
-@pytest.mark.parametrize("kind", KINDS)
-def test_adapt_without_a_hold_is_steps_update_bit_for_bit(model, kind):
-    # the node outputs with control() and then adapts; offline step() does both: same γ
-    ref = Reference(np.array([0.1, 0.0]), np.array([1.0, 0.5]), np.array([0.5, -1.0]))
-    q, qd, dt = np.array([0.3, 0.2]), np.array([0.0, 0.1]), 1e-3
-    stepped = make_controller(kind, model, anti_windup="conditional", adaptation=PAPER)
-    adapted = make_controller(kind, model, anti_windup="conditional", adaptation=PAPER)
-    for _ in range(3):
-        out = stepped.step(q, qd, ref, dt)
-        adapted.adapt(adapted.control(q, qd, ref, adapted.gamma, dt).surface, dt, np.zeros(2))
-        assert np.array_equal(stepped.gamma, adapted.gamma) and np.all(stepped.gamma > out.gamma)
-
-
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize(("saturation", "s"), HELD + FREE)
-def test_the_float_paths_successor_is_taken_only_where_the_anti_windup_holds_nothing_back(model, kind, saturation, s):
-    # the node's step hands adapt() the successor γ + ρ|s|·dt that sample() formed; where the
-    # conditional rule holds a joint, that successor is wrong for it and must not be taken
-    gains = Gains(gamma0=2.0, rho=4.0)
-    surface, sat, dt = np.array([s, 0.25]), np.array([saturation, 0.0]), 0.5
-    held = (saturation, s) in HELD
-    for rule, hold in (("conditional", held), ("none", False)):
-        ctrl = make_controller(kind, model, gains, anti_windup=rule, adaptation=PAPER)
-        successor = ctrl.gamma + gains.rho * np.abs(surface) * dt
-        ctrl.adapt(surface, dt, sat, successor)
-        assert list(ctrl.gamma) == [2.0 if hold else 2.0 + 2.0 * abs(s), 2.5], rule
-
-
-@pytest.mark.parametrize("rule", ANTI_WINDUP)
-def test_the_anti_windup_rule_read_from_yaml_is_the_rule_named(paper_cfg, rule):
-    # a rule parsed from a config file is a str equal to the name, not the same object
-    cfg = copy.deepcopy(paper_cfg)
-    cfg["controller"].update(yaml.safe_load(f"anti_windup: {rule}"))
-    ctrl = controller_config(cfg).build()
-    surface, sat = np.array([-0.5, 0.5]), np.array([1.0, -1.0])  # the saturation opposes s on both joints
-    assert (ctrl.gamma_rate(surface, sat) == 0.0).tolist() == [rule == "conditional"] * 2
-
-
-def test_an_unknown_anti_windup_rule_names_the_choices(model):
-    with pytest.raises(ValueError, match=r"anti_windup must be one of \('none', 'conditional'\), got 'always'"):
-        make_controller("afftsmc", model, anti_windup="always")
-
-
-# -- valves ----------------------------------------------------------------------------------
-def test_valve_split_is_eq_31_per_muscle():
-    cmd = muscle_pressures(np.array([1e4, -2e4]), P0)
-    assert np.array_equal(cmd.pressures, [[3.6e5, 2.9e5], [3.0e5, 3.8e5]])
-    assert not np.any(cmd.clipped)
-
-
-def test_valve_clipping_is_reported():
-    dp = np.array([[4e5, 0.0], [-1e5, 1e3]])  # a batch of two
-    cmd = muscle_pressures(dp, P0, PressureLimits(0.0, 6e5))
-    assert np.all((cmd.pressures >= 0.0) & (cmd.pressures <= 6e5))
-    raw = P0 + dp[..., None] * np.array([1.0, -1.0])
-    assert np.array_equal(cmd.clipped, (raw < 0.0) | (raw > 6e5))
-    assert cmd.clipped.sum() == 2  # 7.5e5 → 6e5 and −1e5 → 0
-    assert np.array_equal(cmd.pressures[~cmd.clipped], raw[~cmd.clipped])
-
-
-def test_unlimited_valves_pass_everything_through():
-    cmd = muscle_pressures(np.array([-9e5, 9e5]), P0)
-    assert cmd.pressures.min() < 0 and not np.any(cmd.clipped)
-
-
-@pytest.mark.parametrize("limits", [PressureLimits(), PressureLimits(0.0, 6e5), PressureLimits(p_min=1e5),
-                                    PressureLimits(p_max=4e5)], ids=["none", "both", "min", "max"])
-def test_the_kernel_split_of_one_arm_is_muscle_pressures_bit_for_bit(limits):
-    from pam_controller.allocation import PressureSplit
-    from pam_model.config import load_config, manipulator_from_config
-
-    man = manipulator_from_config(load_config(Path(__file__).resolve().parents[2] / "config" / "three_link.yaml"))
-    rng = np.random.default_rng(7)
-    for _ in range(50):
-        dp = rng.normal(0.0, 3e5, 3)
-        dp[rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0, 2.5e5])
-        p0 = rng.uniform(1e5, 5e5, (3, 2))
-        with np.errstate(invalid="ignore"):  # ±inf − ±inf in the reference's lost torque is the case under test
-            want = muscle_pressures(dp, p0, limits)
-        law = make_controller("afftsmc", NominalModel(man, p0)).native_law()
-        out = np.asarray(PressureSplit().in_kernel(limits).pressures(law, dp))
-        got = (out[:6].reshape(3, 2), out[12:])
-        for a, b in zip(got, (want.pressures, want.saturation)):
-            assert np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b))
-        assert np.array_equal(out[6:12].reshape(3, 2) != 0.0, want.clipped)
-
-
-# -- validation -----------------------------------------------------------------------------
-@pytest.mark.parametrize("key, value", [
-    ("k1", 1.0), ("k1", 0.5), ("k2", 0.0), ("k2", 1.0), ("k2", 1.5), ("k2", -0.5),
-    ("c1", 0.0), ("c1", -20.0), ("c2", -1.0), ("k", 0.0), ("k", -6.0), ("rho", -30.0), ("rho", 0.0),
-    ("phi_c", 0.0), ("phi_c", -0.01), ("gamma0", -1.0), ("e_reg", 0.0), ("e_reg", 2.0),
-    ("c1", np.nan), ("k2", np.nan), ("rho", np.inf), ("c2", [1.0, -1.0]), ("gamma0", [0.0, np.nan]),
-])
-def test_invalid_gains_fail_with_the_key_and_range(key, value):
-    with pytest.raises(ValueError, match=rf"gains\.{key}: .* outside the allowed range"):
-        Gains(**{key: value})
-
-
-@pytest.mark.parametrize("key, value", [("k1", "abc"), ("rho", {"a": 1})])
-def test_non_numeric_gains_name_the_key(key, value):
-    with pytest.raises(ValueError, match=rf"gains\.{key}: expected a number"):
-        Gains(**{key: value})
-
-
-def test_paper_gains_are_section_5():
-    g = Gains.paper()
-    assert (g.c1, g.c2, g.k1, g.k2, g.k, g.rho, g.phi_c) == (20.0, 1.0, 1.4, 0.6, 6.0, 30.0, 0.01)
-    with pytest.raises(ValueError, match="gains.k1"):
-        g.replace(k1=0.9)
-
-
-@pytest.mark.parametrize("data, match", [
-    ({"kp": 1.0}, "unknown key"),
-    ({"k1": "fast"}, r"controller\.gains\.k1: expected a number"),
-    ({"c1": [20.0, -1.0]}, r"controller\.gains\.c1\[1\]"),
-    ({"kp": [1.0, 2.0]}, "unknown key"),
-    ({"k": True}, r"controller\.gains\.k"),
-])
-def test_invalid_gain_config_fails_with_the_key(data, match):
-    with pytest.raises(ConfigError, match=match):
-        Gains.from_mapping(data)
-
-
-def test_unknown_controller_lists_the_choices(model):
-    with pytest.raises(ValueError, match="afftsmc.*abftsmc|abftsmc.*afftsmc"):
-        make_controller("pid", model)
-
-
-@pytest.mark.parametrize("lo, hi", [(5e5, 1e5), (1e5, 1e5), (np.nan, None), (None, np.nan)])
-def test_invalid_pressure_limits_fail(lo, hi):
-    with pytest.raises(ValueError, match="pressure limits"):
-        PressureLimits(lo, hi)
-
-
-def test_nominal_model_rejects_non_finite_p0():
-    with pytest.raises(ValueError, match="p0 must be finite"):
-        NominalModel(PamManipulator.paper(), [[3e5, np.nan], [3e5, 3e5]])
-
-
-@pytest.fixture(scope="module")
-def paper_cfg(config_dir):
-    return load_config(config_dir / "paper.yaml")
-
-
-def test_controller_section_of_paper_yaml(paper_cfg):
-    cc = controller_config(paper_cfg)
-    assert cc.kind == "afftsmc" and cc.gains == Gains.paper()
-    assert np.array_equal(cc.p0, np.full((2, 2), 350e3))
-    assert (cc.limits.p_min, cc.limits.p_max) == (None, None)
-    ctrl = cc.build()
-    assert ctrl.name == "afftsmc" and np.array_equal(ctrl.gamma, [0.0, 0.0])
-
-
-@pytest.mark.parametrize("change, match", [
-    ({"type": "pid"}, "controller.type"),
-    ({"p_max_pa": 0.0}, "controller.p_max_pa"),
-    ({"p_max_pa": -1e5}, "controller.p_max_pa"),
-    ({"p_min_pa": 5e5, "p_max_pa": 4e5}, "p_min < p_max"),
-    ({"p0_pa": [[3e5, 3e5], [3e5, 3e5], [3e5, 3e5]]}, "controller.p0_pa"),
-    ({"p0_pa": "high"}, "controller.p0_pa"),
-    ({"p0_pa": [[3e5, np.nan], [3e5, 3e5]]}, "controller.p0_pa"),
-    ({"gains": {"k2": 1.2}}, "controller.gains.k2"),
-    ({"gain": {}}, "unknown key"),
-])
-def test_invalid_controller_config_fails_clearly(paper_cfg, change, match):
-    cfg = copy.deepcopy(paper_cfg)
-    cfg["controller"].update(change)
-    with pytest.raises(ConfigError, match=match):
-        controller_config(cfg)
-
-
-def test_p0_forms():
-    assert np.array_equal(read_p0(2e5, 3, "p0"), np.full((3, 2), 2e5))
-    assert np.array_equal(read_p0([[1e5, 2e5], [3e5, 4e5]], 2, "p0"), [[1e5, 2e5], [3e5, 4e5]])
-    for bad in (5e7, 2e6, -1e5):  # the range of pam_model.pressures.P0_FIELD: [0, 1 MPa] gauge
-        with pytest.raises(ConfigError, match=r"within \[0, 1e\+06\] Pa"):
-            read_p0(bad, 2, "p0")
