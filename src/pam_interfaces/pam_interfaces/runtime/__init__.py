@@ -7,7 +7,8 @@
 * :mod:`~pam_interfaces.runtime.config_file` — where the default config file is (source tree or ament index);
 * :mod:`~pam_interfaces.runtime.command_guard` — ``CommandGuard``: validation, clamping, watchdog, e-stop
   latch applied by every node that drives muscles; :mod:`~pam_interfaces.runtime.guard_state` its states
-  and decisions, :mod:`~pam_interfaces.runtime.guard_io` its ROS wiring;
+  and decisions, :mod:`~pam_interfaces.runtime.muscle_limits` its limits and clamping,
+  :mod:`~pam_interfaces.runtime.guard_io` its ROS wiring;
 * :mod:`~pam_interfaces.runtime.diagnostics` — DiagnosticStatus/DiagnosticArray builders;
 * :mod:`~pam_interfaces.runtime.endpoint_watch` — the graph check for incompatible peers;
 * :mod:`~pam_interfaces.runtime.scheduling` — SCHED_FIFO for a node process;

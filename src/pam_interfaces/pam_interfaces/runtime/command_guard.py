@@ -28,8 +28,8 @@ Times are passed in by the caller (``now_s``, seconds of a steady/monotonic cloc
 or of simulation time in lockstep mode), so the guard is deterministic and
 testable; it never reads a clock itself. All methods are thread-safe.
 
-Its states, decisions and counters are :mod:`pam_interfaces.runtime.guard_state`. Pure Python +
-numpy: no rclpy.
+Its states, decisions and counters are :mod:`pam_interfaces.runtime.guard_state`, its per-muscle
+limits and their clamping :mod:`pam_interfaces.runtime.muscle_limits`. Pure Python + numpy: no rclpy.
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 import math
 import numbers
-import operator
 import threading
 from typing import Any
 
@@ -45,26 +44,11 @@ import numpy as np
 import numpy.typing as npt
 
 from pam_interfaces.layout import MessageError, as_pressure_array
-from pam_interfaces.runtime.guard_state import BoolArray, Decision, FloatArray, GuardState, SafeState, _Counters
+from pam_interfaces.runtime.guard_state import Decision, FloatArray, GuardState, SafeState, _Counters
+from pam_interfaces.runtime.muscle_limits import MuscleLimits
 from pam_interfaces.runtime.rate_limit import RateLimiter
 
 __all__ = ["CommandGuard"]
-
-
-def _per_muscle(value: Any, n_joints: int, what: str) -> FloatArray:
-    """Broadcast a scalar / (2,) / (n, 2) / (2n,) limit to a finite (n, 2) array."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 1 and arr.shape[0] == 2 * n_joints:
-        arr = arr.reshape(n_joints, 2)
-    try:
-        out = np.array(np.broadcast_to(arr, (n_joints, 2)), dtype=np.float64)
-    except ValueError:
-        raise ValueError(
-            f"{what} must be a scalar or broadcastable to ({n_joints}, 2), got shape {arr.shape}"
-        ) from None
-    if not np.isfinite(out).all():
-        raise ValueError(f"{what} must be finite, got {value!r}")
-    return out
 
 
 def _check_time(now_s: float) -> float:
@@ -116,19 +100,7 @@ class CommandGuard:
         if isinstance(n_joints, bool) or not isinstance(n_joints, numbers.Integral) or n_joints < 1:
             raise ValueError(f"n_joints must be an integer >= 1, got {n_joints!r}")
         self._n = n_joints = int(n_joints)
-        self._p_min = _per_muscle(p_min_pa, n_joints, "p_min_pa")
-        self._p_max = _per_muscle(p_max_pa, n_joints, "p_max_pa")
-        self._p0 = _per_muscle(p0_pa, n_joints, "p0_pa")
-        if (self._p_min < 0).any():
-            raise ValueError("p_min_pa must be >= 0 Pa gauge (venting is 0 Pa)")
-        if (self._p_min > self._p_max).any():
-            raise ValueError("p_min_pa must be <= p_max_pa for every muscle")
-        if ((self._p0 < self._p_min) | (self._p0 > self._p_max)).any():
-            raise ValueError("p0_pa must lie in [p_min_pa, p_max_pa] for every muscle")
-        self._lo, self._hi = self._p_min.ravel().tolist(), self._p_max.ravel().tolist()  # per muscle, as floats
-        self._unclamped = np.zeros((n_joints, 2), dtype=np.bool_)
-        self._unclamped.flags.writeable = False  # shared by every decision that clamped nothing
-        self._clamp_reports: dict[tuple[int, ...], tuple[BoolArray, str]] = {}  # muscles clamped -> mask, reason
+        self._limits = MuscleLimits(n_joints, p_min_pa, p_max_pa, p0_pa)
         if not (math.isfinite(watchdog_timeout_s) and watchdog_timeout_s > 0):
             raise ValueError(
                 f"watchdog_timeout_s must be finite and > 0, got {watchdog_timeout_s!r}"
@@ -180,17 +152,17 @@ class CommandGuard:
     @property
     def p_min(self) -> FloatArray:
         """Per-muscle lower limits, shape (n, 2) [Pa gauge] (copy)."""
-        return self._p_min.copy()
+        return self._limits.p_min.copy()
 
     @property
     def p_max(self) -> FloatArray:
         """Per-muscle upper limits, shape (n, 2) [Pa gauge] (copy)."""
-        return self._p_max.copy()
+        return self._limits.p_max.copy()
 
     @property
     def p0(self) -> FloatArray:
         """Per-muscle nominal pressures P0, shape (n, 2) [Pa gauge] (copy)."""
-        return self._p0.copy()
+        return self._limits.p0.copy()
 
     @property
     def watchdog_timeout_s(self) -> float:
@@ -211,7 +183,7 @@ class CommandGuard:
     def safe_output(self) -> FloatArray:
         """Pressures of the safe state: P0 ('hold') or zeros ('vent'), shape (n, 2) [Pa]."""
         if self._policy is SafeState.HOLD:
-            return self._p0.copy()
+            return self._limits.p0.copy()
         return np.zeros((self._n, 2), dtype=np.float64)
 
     # ------------------------------------------------------------------ helpers
@@ -229,15 +201,6 @@ class CommandGuard:
             return list(values) if all(map(math.isfinite, values)) else None
         except (TypeError, OverflowError):  # not all numbers: as_pressure_array gives the error
             return None
-
-    def _clamp_report(self, which: tuple[int, ...]) -> tuple[BoolArray, str]:
-        """Return (the read-only (n, 2) mask, the reason) of a command clamped on the muscles ``which`` (kept)."""
-        if which not in self._clamp_reports:
-            mask = np.isin(np.arange(2 * self._n), which).reshape(self._n, 2)
-            mask.flags.writeable = False
-            where = ", ".join(f"joint {m // 2 + 1} {'right' if m % 2 == 0 else 'left'}" for m in which)
-            self._clamp_reports[which] = (mask, f"clamped {len(which)} muscle pressure(s) to [P_min, P_max]: {where}")
-        return self._clamp_reports[which]
 
     def _held(self) -> FloatArray | None:
         return None if self._command is None else self._command.copy()
@@ -258,7 +221,7 @@ class CommandGuard:
         self._c.rejected += 1
         self._c.last_rejection = reason
         warn, suppressed = self._warn("rejected", now_s)
-        return Decision(False, self._held(), self._unclamped, reason, warn, suppressed)
+        return Decision(False, self._held(), self._limits.unclamped, reason, warn, suppressed)
 
     # ---------------------------------------------------------------------- API
     def offer(self, values: npt.ArrayLike, now_s: float) -> Decision:
@@ -287,7 +250,7 @@ class CommandGuard:
                 return Decision(
                     False,
                     self._held(),
-                    self._unclamped,
+                    self._limits.unclamped,
                     "e-stop latched: command ignored until reset",
                     warn,
                     suppressed,
@@ -301,15 +264,11 @@ class CommandGuard:
             self._t_command = t
             self._watchdog_latched_trip = False
             self._c.accepted += 1
-            lo, hi = self._lo, self._hi
-            if all(map(operator.le, lo, flat)) and all(map(operator.le, flat, hi)):  # the usual case
-                command = self._command = np.array(flat, dtype=np.float64).reshape(self._n, 2)
-                return Decision(True, command.copy(), self._unclamped)
-            # np.clip's values (p_min ≤ p_max, values finite) on floats
-            which = tuple(m for m, (v, low, high) in enumerate(zip(flat, lo, hi)) if v < low or v > high)
-            command = self._command = np.array([low if v < low else high if v > high else v for v, low, high
-                                                in zip(flat, lo, hi)], dtype=np.float64).reshape(self._n, 2)
-            clamped, reason = self._clamp_report(which)
+            command, which = self._limits.clamp(flat)
+            self._command = command
+            if not which:
+                return Decision(True, command.copy(), self._limits.unclamped)
+            clamped, reason = self._limits.report(which)
             self._c.clamped_commands += 1
             self._c.clamped_values += len(which)
             warn, suppressed = self._warn("clamped", t)
