@@ -16,6 +16,7 @@ from pam_interfaces.runtime.discovery import (
     loopback_only,
     participant_profile,
     release_participant_id,
+    tool_profile,
     use_discovery_profile,
 )
 
@@ -194,3 +195,19 @@ def test_a_process_that_asked_for_no_id_never_claims_one(registry):
     assert env == {**local, **{name: str(PROFILE) for name in PROFILE_VARIABLES}}
     assert not list(registry.glob("participants-*.json"))
 
+
+
+@pytest.mark.parametrize(("scope", "name"), [("LOCALHOST", None), ("SUBNET", "fastdds_profile-any-subnet.xml")])
+def test_a_tool_gets_the_profile_without_an_id(registry, scope, name):
+    """On loopback the shipped file itself (user data on UDP only), beyond this host the copy without its locators."""
+    path = tool_profile({"ROS_AUTOMATIC_DISCOVERY_RANGE": scope})
+    assert path == (PROFILE if name is None else registry / name)
+    assert user_data_addresses(path) == (["127.0.0.1"] if name is None else [])
+    assert ElementTree.parse(path).getroot().find("f:participant/f:rtps/f:participantID", NS) is None
+    assert not list(registry.glob("participants-*.json"))  # no id claimed
+
+
+def test_a_tool_keeps_the_profile_the_user_names(registry):
+    local = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert tool_profile({**local, "FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_fastdds.xml"}) is None
+    assert tool_profile({**local, PROFILE_VARIABLES[0]: str(PROFILE)}) == PROFILE  # pam_arm's, named for a parent

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("pam_sim.studies.experiment", "run the paper's Section 5 experiment offline (no ROS)"),
     "record": ("pam_sim.graph.record_command", "record topics into a rosbag2 bag (MCAP or sqlite3)"),
     "echo": ("pam_sim.graph.echo", "print live messages of a topic (like ros2 topic echo)"),
+    "env": ("pam_sim.graph.tool_env", "print the shell lines that give ROS tools (ros2, rviz2) the nodes' DDS profile"),
     "up": ("pam_sim.graph.bringup", "start the simulator, controller and trajectory nodes (ROS 2 graph)"),
     "bag": ("pam_sim.bags.command", "repair (recover) or check (verify) a rosbag2 bag"),
     "report": ("pam_sim.bags.report", "metrics and figures of recorded runs (rosbag2 bags)"),

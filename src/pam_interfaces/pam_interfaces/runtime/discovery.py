@@ -35,6 +35,15 @@ waiting behind it, took in a restarted controller's announcements only then. Bes
 opens no shared-memory port of its own; for a wider range (or static peers) the process's copy
 drops that locator list and Fast DDS's default transports apply.
 
+A fourth comes from outside the suite: **a participant that announces shared-memory locators**
+(a ROS tool started without this profile). Under ``LOCALHOST`` rmw_fastrtps gives every
+participant a shared-memory transport of its own choosing (no profile takes it out), so a node's
+first send to such a participant opens that participant's port and checks its listeners first.
+When another process checked them since their last wake-up, the check sleeps a third of its 1 s
+timeout, 333 ms, in the sending thread and under the participant's send lock (gdb): every send of
+the node waits, and the simulator's loop with it. A tool that names the profile announces UDP
+only, and no node opens a port for it: :func:`tool_profile`, ``pam-arm env``.
+
 :func:`use_discovery_profile` points Fast DDS at the profile with that id, unless the user already
 names a profile file (``FASTRTPS_DEFAULT_PROFILES_FILE`` or ``FASTDDS_DEFAULT_PROFILES_FILE``):
 theirs wins. A profile pam_arm named for a parent process (inherited by the nodes it starts) is
@@ -57,7 +66,7 @@ import time
 from typing import Final
 
 __all__ = ["LEASE_S", "PARTICIPANT_IDS", "PROFILE", "PROFILE_VARIABLES", "RESERVE_S", "claim_participant_id",
-           "loopback_only", "participant_profile", "use_discovery_profile"]
+           "loopback_only", "participant_profile", "tool_profile", "use_discovery_profile"]
 
 PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
 """The profile: Fast DDS's defaults but user data on UDPv4 127.0.0.1, 30 initial announcements at
@@ -213,6 +222,22 @@ def _ours(named: str) -> bool:
     return path == PROFILE or path.parent == registry_dir()
 
 
+def _user_named(environ: MutableMapping[str, str]) -> bool:
+    """Whether ``environ`` names a profile file of the user's (which then wins over pam_arm's)."""
+    named = [environ[name] for name in PROFILE_VARIABLES if environ.get(name)]
+    return bool(named) and not all(_ours(value) for value in named)
+
+
+def tool_profile(environ: MutableMapping[str, str]) -> Path | None:
+    """Return the profile a ROS tool started from ``environ`` should name; None where the user names one.
+
+    A tool (``ros2 topic echo``, rviz2) needs no participant id of its own (Fast DDS chooses), only
+    the user-data locator: a participant that announces shared-memory locators makes every node's
+    first send to it run Fast DDS's shared-memory port check (module docstring).
+    """
+    return None if _user_named(environ) else participant_profile(None, loopback=loopback_only(environ))
+
+
 _claimed: dict[tuple[int, int], Path] = {}
 """This process's profile per (pid, domain): a second call (or a forked child's) claims no second id."""
 _unclaimed: set[int] = set()
@@ -260,8 +285,7 @@ def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, claim_
     """
     if not claim_id:
         _unclaimed.add(os.getpid())
-    named = [environ[name] for name in PROFILE_VARIABLES if environ.get(name)]
-    if named and not all(_ours(value) for value in named):
+    if _user_named(environ):
         return
     profile = _process_profile(environ)
     for name in PROFILE_VARIABLES:
