@@ -176,7 +176,7 @@ def test_a_lockstep_run_under_a_cpu_hog_stays_deterministic_with_the_default_wat
 
 @pytest.mark.slow
 def test_a_second_commander_beside_a_valve_driver_is_reported_error_and_refused(graph, probe):  # noqa: F811 - imported pytest fixture
-    """Checked in a scratch copy with ``PressureNode.refusing`` always False: fails."""
+    """Checked in a scratch copy with ``Commanders.refusing`` always False: fails."""
     p0 = node_parameters(PAPER)["p0_pa"]
     measured = probe.record(Float64MultiArray, topics.MUSCLE_PRESSURES)
     diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS)

@@ -24,7 +24,7 @@ from pam_interfaces.qos import qos_for  # noqa: E402
 from pam_interfaces.runtime.guard_state import GuardState  # noqa: E402
 from pam_interfaces.runtime.loop import steady_clock  # noqa: E402
 from pam_sim.nodes import valve_driver  # noqa: E402
-from pam_sim.nodes.pressure_node import GRAPH_POLL_S  # noqa: E402
+from pam_sim.nodes.commanders import GRAPH_POLL_S  # noqa: E402
 from pam_sim.nodes.sim_node import SimNode  # noqa: E402
 from pam_sim.nodes.valves import mock  # noqa: E402
 from pam_sim.nodes.valves.mock import MockBackend  # noqa: E402
@@ -101,7 +101,7 @@ def spin_until(executor, predicate, timeout):
 
 def test_a_second_commander_is_reported_error_and_the_valve_driver_refuses_and_applies_the_safe_state(
         context, monkeypatch):  # noqa: F811 - imported pytest fixture
-    """Checked in a scratch copy with ``PressureNode.refusing`` always False: fails."""
+    """Checked in a scratch copy with ``Commanders.refusing`` always False: fails."""
     monkeypatch.setattr(mock, "BACKEND", RecordingBackend)
     RecordingBackend.written = []
     driver = valve_driver.ValveDriverNode(context=context, parameter_overrides=overrides(
@@ -112,10 +112,10 @@ def test_a_second_commander_is_reported_error_and_the_valve_driver_refuses_and_a
     executor.add_node(other)
     qos = qos_for(topics.PRESSURE_COMMANDS).to_rclpy()
     try:
-        assert driver.refuse_multiple  # on by default for the valve driver
+        assert driver.commanders.refuse_multiple  # on by default for the valve driver
         command = np.full((2, 2), 4.2e5)
         first = other.create_publisher(Float64MultiArray, topics.PRESSURE_COMMANDS, qos)
-        assert spin_until(executor, lambda: driver.commanders == 1, DISCOVERY_LIMIT_S)
+        assert spin_until(executor, lambda: driver.commanders.count == 1, DISCOVERY_LIMIT_S)
         driver._on_command(pack_pressures(command))  # one commander: applied
         driver.drive(steady_clock())
         assert np.array_equal(RecordingBackend.written[-1], command)
@@ -123,20 +123,20 @@ def test_a_second_commander_is_reported_error_and_the_valve_driver_refuses_and_a
 
         t_second = time.monotonic()
         second = other.create_publisher(Float64MultiArray, topics.PRESSURE_COMMANDS, qos)
-        assert spin_until(executor, lambda: driver.commanders == 2, DISCOVERY_LIMIT_S)
+        assert spin_until(executor, lambda: driver.commanders.count == 2, DISCOVERY_LIMIT_S)
         print(f"second commander seen after {time.monotonic() - t_second:.3f} s (poll {GRAPH_POLL_S} s)")
         own = driver.diagnostics(steady_clock())[1]
         assert own.level == DiagnosticStatus.ERROR and "2 publishers on pressure_commands" in own.message
-        assert driver.refusing and driver.pacing
+        assert driver.commanders.refusing and driver.pacing
         accepted = driver.guard.status(steady_clock())["accepted"]
         driver._on_command(pack_pressures(np.full((2, 2), 5e5)))  # refused
-        assert driver.guard.status(steady_clock())["accepted"] == accepted and driver.refused == 1
+        assert driver.guard.status(steady_clock())["accepted"] == accepted and driver.commanders.refused == 1
         driver.drive(steady_clock())  # the safe state (hold = P0), not the last accepted command
         assert np.array_equal(RecordingBackend.written[-1], driver.guard.p0)
 
         other.destroy_publisher(second)
-        assert spin_until(executor, lambda: driver.commanders == 1, DISCOVERY_LIMIT_S)
-        assert not driver.refusing and driver.diagnostics(steady_clock())[1].level == DiagnosticStatus.OK
+        assert spin_until(executor, lambda: driver.commanders.count == 1, DISCOVERY_LIMIT_S)
+        assert not driver.commanders.refusing and driver.diagnostics(steady_clock())[1].level == DiagnosticStatus.OK
         driver.drive(steady_clock())  # the command from before the conflict is not resumed
         assert np.array_equal(RecordingBackend.written[-1], driver.guard.p0)
         driver._on_command(pack_pressures(command))
@@ -157,15 +157,16 @@ def test_the_simulator_reports_a_second_commander_and_a_second_pressure_writer_b
     executor.add_node(sim)
     executor.add_node(other)
     try:
-        assert not sim.refuse_multiple  # the simulator's default: report, do not refuse
+        assert not sim.commanders.refuse_multiple  # the simulator's default: report, do not refuse
         for topic in (topics.PRESSURE_COMMANDS, topics.PRESSURE_COMMANDS, topics.MUSCLE_PRESSURES):
             other.create_publisher(Float64MultiArray, topic, qos_for(topic).to_rclpy())
-        assert spin_until(executor, lambda: sim.commanders == 2 and sim.other_writers == 1, DISCOVERY_LIMIT_S)
+        assert spin_until(executor, lambda: sim.commanders.count == 2 and sim.commanders.other_writers == 1,
+                          DISCOVERY_LIMIT_S)
         own = sim.diagnostics(steady_clock())[1]
         assert own.level == DiagnosticStatus.ERROR
         assert "2 publishers on pressure_commands" in own.message and "muscle_pressures" in own.message
         sim._on_command(pack_pressures(np.full((2, 2), 4.2e5)))
-        assert sim.guard.state(steady_clock()) is GuardState.OK and not sim.refusing
+        assert sim.guard.state(steady_clock()) is GuardState.OK and not sim.commanders.refusing
     finally:
         executor.shutdown()
         other.destroy_node()

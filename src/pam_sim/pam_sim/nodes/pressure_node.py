@@ -40,14 +40,9 @@ an exception of the class's ``APPLY_FAULTS`` into :meth:`PressureNode.fail`. The
 driver lists every ``Exception`` (a device fault; every backend of
 :mod:`pam_sim.nodes.valves` takes this path), the simulator the plant's domain error.
 
-One commander: every :data:`GRAPH_POLL_S` (steady clock) the node counts the publishers
-on ``pressure_commands`` and the *other* publishers on ``muscle_pressures`` (ROS graph
-introspection, ``count_publishers``). More than one commander, or a second pressure
-writer (a valve driver beside the simulator), is logged as an error on each change and
-reported ERROR on ``/diagnostics``. With ``refuse_multiple_commanders`` (default
-:attr:`PressureNode.REFUSE_MULTIPLE_DEFAULT`: on for the valve driver) every command is
-refused while more than one commander exists and the safe state is applied every period
-(0 Pa if e-stopped); a fresh command is needed once the second commander is gone.
+One commander: the node polls the graph's publisher counts and applies the rule of
+:mod:`pam_sim.nodes.commanders` (default of ``refuse_multiple_commanders``:
+:attr:`PressureNode.REFUSE_MULTIPLE_DEFAULT`, on for the valve driver).
 """
 from __future__ import annotations
 
@@ -73,20 +68,13 @@ from pam_interfaces.runtime.loop import EXIT_FAILURE, EXIT_OK, steady_clock
 from pam_interfaces.runtime.node_support import config_defaults, declare, joint_names, node_config
 from pam_interfaces.runtime.step_loop import step_group
 from pam_sim.description import robot_description
+from pam_sim.nodes.commanders import GRAPH_POLL_S, REFUSE_MULTIPLE_COMMANDERS, Commanders
 from pam_sim.nodes.pacing import Pacer
 
 GUARD_PARAMETERS: Final = (
     "joint_names", "control_rate_hz", "p0_pa", "p_min_pa", "p_max_pa", "watchdog_timeout_s", "safe_state",
 )
 """Schema parameters every pressure-applying node declares (read-only)."""
-GRAPH_POLL_S: Final[float] = 0.2
-"""Interval of the commander count [s] (steady clock): a second commander is seen within
-this plus the DDS discovery time (docs/interfaces.md states the measured figure)."""
-REFUSE_MULTIPLE_COMMANDERS: Final = ParamSpec(
-    "refuse_multiple_commanders", "bool", True,
-    "Refuse every command and apply the safe state while more than one node publishes "
-    "pressure_commands", read_only=True,
-)
 
 
 class Report(NamedTuple):
@@ -158,11 +146,7 @@ class PressureNode(Node, metaclass=ABCMeta):
         self._expiry_logged = False
         self._watchdog_s = p["watchdog_timeout_s"]
         self._watchdog_due = steady_clock() + self._watchdog_s  # restarted by every accepted command
-        self.refuse_multiple = p["refuse_multiple_commanders"]
-        self.commanders = 0
-        self.other_writers = 0
-        self.refused = 0
-        self._need_fresh = False  # after a refusal: the command from before it is not resumed
+        self.commanders = Commanders(p["refuse_multiple_commanders"])
         self.setup(p)
         description = robot_description(cfg, self.joint_names, str(config_path))
 
@@ -309,21 +293,6 @@ class PressureNode(Node, metaclass=ABCMeta):
             self._watchdog_due = now_s + self._watchdog_s  # fires every timeout while no command comes
             self.on_watchdog(now_s)
 
-    @property
-    def refusing(self) -> bool:
-        """True while commands are refused: more than one commander and ``refuse_multiple_commanders``."""
-        return self.refuse_multiple and self.commanders > 1
-
-    def graph_conflict(self) -> str:
-        """Return the commander conflict on the graph in one line, or "" if there is none."""
-        parts = []
-        if self.commanders > 1:
-            parts.append(f"{self.commanders} publishers on {topics.PRESSURE_COMMANDS}"
-                         + (" (commands refused, safe state applied)" if self.refusing else ""))
-        if self.other_writers:
-            parts.append(f"{self.other_writers} other publisher(s) on {topics.MUSCLE_PRESSURES}")
-        return "; ".join(parts)
-
     def check_graph(self, commanders: int, other_writers: int, now_s: float) -> None:
         """Take the publisher counts of the graph (``pressure_commands``; others on ``muscle_pressures``).
 
@@ -331,30 +300,25 @@ class PressureNode(Node, metaclass=ABCMeta):
         ``/diagnostics`` at once; while commands are refused a node waiting for commands
         starts pacing, so the safe state is applied.
         """
-        before = self.graph_conflict()
-        self.commanders, self.other_writers = commanders, other_writers
-        now = self.graph_conflict()
-        if now != before:
+        if self.commanders.update(commanders, other_writers):
             self._on_diagnostics()  # at once, not at the next 1 Hz report
-            if now:
-                self.get_logger().error(f"commander conflict: {now}")
+            if conflict := self.commanders.conflict():
+                self.get_logger().error(f"commander conflict: {conflict}")
             else:
                 self.get_logger().warning("commander conflict over" + (
-                    "; commands are applied from the next fresh one" if self.refuse_multiple else ""))
-        if self.refusing:
-            self._need_fresh = True
-            if not self.pacing and not self.finished:
-                self.start_pacing(now_s)
+                    "; commands are applied from the next fresh one" if self.commanders.refuse_multiple else ""))
+        if self.commanders.refusing and not self.pacing and not self.finished:
+            self.start_pacing(now_s)
 
     def drive(self, now_s: float, periods: int = 1) -> None:
         """Apply the guard's output at steady time ``now_s`` [s] for ``periods`` periods.
 
-        While :attr:`refusing`, and after it until a fresh command is accepted, the safe state
+        While commands are refused, and after it until a fresh command is accepted, the safe state
         (0 Pa when e-stopped) replaces it. An exception of ``APPLY_FAULTS`` from :meth:`apply`
         takes :meth:`fail`.
         """
         command = self.guard.output(now_s)
-        if (self.refusing or self._need_fresh) and not self.guard.estopped:
+        if (self.commanders.refusing or self.commanders.need_fresh) and not self.guard.estopped:
             command = self.guard.safe_output()
         try:
             self.apply(command, periods)
@@ -384,8 +348,8 @@ class PressureNode(Node, metaclass=ABCMeta):
     def _on_command(self, msg: Any) -> None:
         """Handle a ``pressure_commands`` message: serialized CDR (the subscription's) or a message object."""
         now = steady_clock()
-        if self.refusing:
-            self.refused += 1
+        if self.commanders.refusing:
+            self.commanders.refused += 1
             self.guard.reject("refused: more than one commander", now)
             return
         if isinstance(msg, bytes):
@@ -394,7 +358,7 @@ class PressureNode(Node, metaclass=ABCMeta):
             decision = offer_message(self.guard, msg, now)
         warn_decision(self, decision, "pressure command")
         if decision.accepted and not self.finished:
-            self._need_fresh = False
+            self.commanders.need_fresh = False
             self._watchdog_due = now + self._watchdog_s
             self._expiry_logged = False
             self.on_accepted(now)
@@ -429,15 +393,16 @@ class PressureNode(Node, metaclass=ABCMeta):
         list of diagnostic_msgs.msg.DiagnosticStatus
             ``<node>: command guard`` and ``<node>: <report title>``; the latter is ERROR
             with the fault as message after :meth:`fail`, else ERROR with the commander
-            conflict while there is one (:meth:`graph_conflict`).
+            conflict while there is one (:meth:`~pam_sim.nodes.commanders.Commanders.conflict`).
         """
         own = self.report(now_s)
-        conflict = self.graph_conflict()
+        conflict = self.commanders.conflict()
         level, message = ((Level.ERROR, self.fault) if self.fault else (Level.ERROR, conflict) if conflict
                           else (own.level, own.message))
         name = self.get_name()
-        values = {**own.values, "commanders": self.commanders, "other_pressure_writers": self.other_writers,
-                  "refused_commands": self.refused, "fault": self.fault}
+        c = self.commanders
+        values = {**own.values, "commanders": c.count, "other_pressure_writers": c.other_writers,
+                  "refused_commands": c.refused, "fault": self.fault}
         return [make_guard_status(f"{name}: command guard", self.guard.status(now_s)),
                 make_status(f"{name}: {own.title}", level, message, values)]
 

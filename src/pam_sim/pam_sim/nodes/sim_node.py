@@ -191,7 +191,7 @@ class SimNode(PressureNode):
                 self.get_logger().error(
                     f"lockstep run no longer deterministic from t = {self.sim_time_s:.6f} s: advancing on the "
                     f"wall clock with the guard's output (guard {self.guard.state(now_s).value}"
-                    f"{', commands refused' if self.refusing else ''})")
+                    f"{', commands refused' if self.commanders.refusing else ''})")
             self._self_paced += periods
         super().drive(now_s, periods)
 
