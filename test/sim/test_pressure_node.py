@@ -154,3 +154,22 @@ def test_realtime_pacing_counts_periods_from_the_first_executor_turn_not_from_th
     finally:
         executor.remove_node(node)
         node.destroy_node()
+
+
+def test_a_stalled_loop_is_logged_with_its_likely_cause_at_most_every_stall_log_interval(context, monkeypatch):
+    from pam_sim.nodes.pressure_node import STALL_LOG_S
+
+    node = SimNode(context=context, parameter_overrides=overrides(mode="realtime", control_rate_hz=1000.0))
+    warnings = []
+    monkeypatch.setattr(node, "get_logger", lambda: type("Log", (), {"warning": staticmethod(warnings.append)}))
+    try:
+        node.start_pacing(100.0)
+        node._on_tick(100.35)  # 350 periods due: 10 applied, 340 lost
+        node._on_tick(100.351)  # on time again: nothing more
+        node._on_tick(100.70)  # a second stall within STALL_LOG_S: suppressed
+        node._on_tick(100.70 + STALL_LOG_S)
+        assert len(warnings) == 2 and node.pacer.lost_periods > 3 * 300, warnings
+        assert warnings[0].startswith("the loop was held up 0.34 s (340 periods lost)")
+        assert "pam-arm env" in warnings[0] and warnings[1].endswith("(1 similar suppressed)")
+    finally:
+        node.destroy_node()

@@ -232,3 +232,15 @@ def test_pacer_returns_each_period_once_and_bounds_the_catch_up():
     assert (s["late_ticks"], s["lost_periods"]) == (1, 7) and s["ticks"] == 5  # restart drops one interval
     with pytest.raises(ValueError, match="period_s"):
         Pacer(0.0)
+
+
+def test_a_tick_that_lost_a_fifth_of_a_second_or_more_is_a_stall_with_its_likely_cause():
+    from pam_sim.nodes.pacing import STALL_WARN_S, Pacer, stall_warning
+
+    pacer = Pacer(0.001, max_catch_up=10)
+    pacer.start(0.0)
+    assert pacer.due(0.3435) == 10 and pacer.last_lost == 333  # 343 due: a send held up 333 ms
+    assert pacer.due(0.3445) == 1 and pacer.last_lost == 0
+    line = stall_warning(333, 0.001)
+    assert line.startswith("the loop was held up 0.33 s (333 periods lost)") and 'eval "$(pam-arm env)"' in line
+    assert stall_warning(round(STALL_WARN_S / 0.001) - 1, 0.001) == "" and stall_warning(40, 0.005)

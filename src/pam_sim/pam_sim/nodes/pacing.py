@@ -14,6 +14,8 @@ MAX_CATCH_UP: Final[int] = 10
 """Most periods applied in one late timer tick; beyond that they are counted as lost."""
 JITTER_RANGE_US: Final[int] = 20_000
 """Deviations binned at 1 µs up to this [µs]; larger ones share the last bin (the maximum stays exact)."""
+STALL_WARN_S: Final[float] = 0.2
+"""Periods lost in one tick worth this much time [s] or more are a stall the node logs (:func:`stall_warning`)."""
 
 
 class TickStats:
@@ -79,6 +81,8 @@ class Pacer:
         Ticks that found more than ``max_catch_up`` periods due.
     lost_periods : int
         Periods beyond the catch-up bound, never applied (time falls behind by them).
+    last_lost : int
+        Periods the last tick lost (0 for a tick within the catch-up bound).
     """
 
     def __init__(self, period_s: float, max_catch_up: int = MAX_CATCH_UP) -> None:
@@ -90,6 +94,7 @@ class Pacer:
         self._done = 0
         self.late_ticks = 0
         self.lost_periods = 0
+        self.last_lost = 0
         self._ticks = TickStats(self.period_s)
 
     def start(self, now_s: float) -> None:
@@ -116,12 +121,28 @@ class Pacer:
         due = int((now_s - self._origin) / self.period_s + 1e-9) - self._done
         if due > self._max:
             self.late_ticks += 1
-            self.lost_periods += due - self._max
+            self.last_lost = due - self._max
+            self.lost_periods += self.last_lost
             self._origin, self._done = now_s, 0
             return self._max
+        self.last_lost = 0
         self._done += due
         return due
 
     def summary(self) -> dict[str, float | int | None]:
         """``late_ticks``, ``lost_periods`` and the jitter of :meth:`TickStats.summary`."""
         return {"late_ticks": self.late_ticks, "lost_periods": self.lost_periods, **self._ticks.summary()}
+
+
+def stall_warning(lost: int, period_s: float) -> str:
+    """Return the log line of a tick that lost ``lost`` periods of ``period_s`` [s]; "" below :data:`STALL_WARN_S`.
+
+    A loop held up this long is rarely the host alone here: a send that waits in Fast DDS's
+    shared-memory port check (333 ms) for a participant without pam_arm's profile also does it
+    (docs/interfaces.md, *ROS tools beside the nodes*).
+    """
+    held = lost * period_s
+    if held < STALL_WARN_S:
+        return ""
+    return (f"the loop was held up {held:.2f} s ({lost} periods lost); a ROS tool that joined without "
+            f"pam_arm's Fast DDS profile can do this: start tools after eval \"$(pam-arm env)\"")

@@ -11,7 +11,8 @@
   (:mod:`pam_interfaces.runtime.guard_io`);
 * **pacing** — a steady-clock deadline at ``control_rate_hz`` that applies the guard's output
   (the accepted command, the safe state, or 0 Pa while e-stopped) for every period due
-  (:class:`~pam_sim.nodes.pacing.Pacer`: bounded catch-up, lost periods, jitter);
+  (:class:`~pam_sim.nodes.pacing.Pacer`: bounded catch-up, lost periods, jitter; a stall of
+  :data:`~pam_sim.nodes.pacing.STALL_WARN_S` or more logged with its likely cause);
 * **the watchdog** — a steady-clock deadline, restarted by every accepted command; on expiry (logged
   once) a node waiting for commands (lockstep) paces itself, applying the safe state every period
   until commands resume; an e-stop starts pacing at once;
@@ -66,15 +67,18 @@ from pam_interfaces.runtime.guard_io import create_guard_services, offer_bytes, 
 from pam_interfaces.runtime.guard_state import GuardState
 from pam_interfaces.runtime.loop import EXIT_FAILURE, EXIT_OK, steady_clock
 from pam_interfaces.runtime.node_support import config_defaults, declare, joint_names, node_config
+from pam_interfaces.runtime.rate_limit import RateLimiter
 from pam_interfaces.runtime.step_loop import step_group
 from pam_sim.description import robot_description
 from pam_sim.nodes.commanders import GRAPH_POLL_S, REFUSE_MULTIPLE_COMMANDERS, Commanders
-from pam_sim.nodes.pacing import Pacer
+from pam_sim.nodes.pacing import Pacer, stall_warning
 
 GUARD_PARAMETERS: Final = (
     "joint_names", "control_rate_hz", "p0_pa", "p_min_pa", "p_max_pa", "watchdog_timeout_s", "safe_state",
 )
 """Schema parameters every pressure-applying node declares (read-only)."""
+STALL_LOG_S: Final[float] = 10.0
+"""Shortest interval [s] between two stall warnings (:func:`~pam_sim.nodes.pacing.stall_warning`)."""
 
 
 class Report(NamedTuple):
@@ -139,6 +143,7 @@ class PressureNode(Node, metaclass=ABCMeta):
         self.encode_pressures = PressureEncoder(len(self.joint_names))
         """Serializes applied pressures (n, 2) [Pa] for ``muscle_pressures`` (``publish(bytes)``)."""
         self.pacer = Pacer(1.0 / p["control_rate_hz"])
+        self._stall_log = RateLimiter(STALL_LOG_S)
         self.pacing = False
         self.finished = False
         self.exit_code = EXIT_OK
@@ -378,6 +383,10 @@ class PressureNode(Node, metaclass=ABCMeta):
     def _on_tick(self, now_s: float | None = None) -> None:
         now = steady_clock() if now_s is None else now_s
         periods = self.pacer.due(now)
+        if self.pacer.last_lost and (line := stall_warning(self.pacer.last_lost, self.period_s)):
+            allowed, suppressed = self._stall_log.check(now)
+            if allowed:
+                self.get_logger().warning(line + (f" ({suppressed} similar suppressed)" if suppressed else ""))
         if periods > 0 and not self.finished:
             self.drive(now, periods)
 
