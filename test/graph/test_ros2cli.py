@@ -1,98 +1,24 @@
 """The graph driven with the real ROS 2 command-line tools, as a ROS user does.
 
-``src/`` is built with colcon; ros2cli (jazzy, from the source archives in ``../shared/ros2cli``
-beside the repository, or ``$PAM_ROS2CLI_DIR``) is installed with ``pip --target`` into this
-test's temporary directory, never into the project's environment. Then: ``ros2 run`` of every
+``src/`` built with colcon and ros2cli installed beside it (the ``ros2`` fixture of
+:mod:`ros2cli_harness`, once per session). Then: ``ros2 run`` of every
 node, ``ros2 topic echo --once`` of the control topics, a refused and an accepted
 ``ros2 param set``, ``ros2 service call`` of e-stop and reset. Skipped, with the reason, where the
 archives are absent (a fresh clone). Every wait is bounded; discovery gets retries.
 """
 import os
-from pathlib import Path
 import signal
 import subprocess
-import sys
-import tarfile
-import time
 
 import pytest
+from ros2cli_harness import MISSING, REPO, retry
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-REPO = Path(__file__).resolve().parents[2]
-ARCHIVES = Path(os.environ.get("PAM_ROS2CLI_DIR", REPO.parent / "shared" / "ros2cli"))
-ROS2CLI_PACKAGES = ["ros2cli", "ros2pkg", "ros2run", "ros2topic", "ros2node", "ros2param", "ros2service",
-                    "ros2interface"]
-RUNTIME_DEPS = ["psutil", "importlib-metadata", "importlib-resources"]
-"""ros2cli's requirements that the project's environment lacks (the others: argcomplete, packaging,
-pyyaml, catkin_pkg, empy come with colcon and rclpy)."""
-SITE = Path("lib", f"python{sys.version_info.major}.{sys.version_info.minor}", "site-packages")
-ATTEMPT_S = 20.0
-"""Time limit [s] of one ros2 command; discovery may need a retry."""
-RETRY_LIMIT_S = 90.0
-"""Total time [s] a command is retried until discovery has completed."""
 CONFIG = REPO / "config" / "paper.yaml"
 
-if not (ARCHIVES / "ros2cli-jazzy.tar.gz").is_file():
-    pytest.skip(f"ros2cli archives not found in {ARCHIVES} (set PAM_ROS2CLI_DIR): the real ROS 2 CLI "
-                "is not on PyPI", allow_module_level=True)
-
-
-@pytest.fixture(scope="module")
-def ros2(tmp_path_factory):
-    """Return a function running ``ros2 ARGS`` in the built workspace's environment -> CompletedProcess."""
-    tmp = tmp_path_factory.mktemp("ros2cli")
-    colcon = Path(sys.executable).parent / "colcon"
-    built = subprocess.run([colcon, "--log-base", tmp / "log", "build", "--base-paths", REPO / "src",
-                            "--build-base", tmp / "build", "--install-base", tmp / "install", "--merge-install"],
-                           capture_output=True, text=True, timeout=900)
-    assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
-    assert (tmp / "install" / "share" / "pam_model" / "config" / "paper.yaml").is_file()
-    sources = tmp / "sources"
-    for name in ("ros2cli-jazzy.tar.gz", "rosidl_runtime_py-jazzy.tar.gz"):
-        with tarfile.open(ARCHIVES / name) as archive:
-            archive.extractall(sources, filter="data")
-    tools, target = tmp / "buildtools", tmp / "ros2cli"
-    pip = [sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check"]
-    for cmd, env in (
-        ([*pip, "--target", tools, "wheel"], None),
-        ([*pip, "--target", target, *RUNTIME_DEPS], None),
-        ([*pip, "--target", target, "--no-deps", "--no-build-isolation", sources / "rosidl_runtime_py",
-          *(sources / "ros2cli" / p for p in ROS2CLI_PACKAGES)], {**os.environ, "PYTHONPATH": str(tools)}),
-    ):
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
-        assert done.returncode == 0, done.stderr[-3000:]
-    env = dict(os.environ)
-    env.update(AMENT_PREFIX_PATH=f"{tmp / 'install'}{os.pathsep}{sys.prefix}",
-               PYTHONPATH=f"{target}{os.pathsep}{tmp / 'install' / SITE}",
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.pop("ROS_STATIC_PEERS", None)
-    runner = [sys.executable, "-c", "import sys; from ros2cli.cli import main; sys.exit(main())"]
-
-    def run(*args, timeout=ATTEMPT_S, popen=False):
-        cmd = [*runner, *map(str, args)]
-        if popen:
-            return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                    start_new_session=True)
-        try:
-            return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired as exc:
-            return subprocess.CompletedProcess(cmd, -1, exc.stdout or "", f"timed out after {timeout} s")
-
-    shown = run("interface", "show", "std_srvs/srv/Trigger")
-    assert shown.returncode == 0 and "bool success" in shown.stdout, shown.stderr
-    yield run
-    run("daemon", "stop")
-
-
-def retry(ros2, *args, ok=lambda r: r.returncode == 0):
-    """Run until ``ok`` or :data:`RETRY_LIMIT_S` (discovery can take seconds on a loaded machine); the last result."""
-    deadline = time.monotonic() + RETRY_LIMIT_S
-    while True:
-        result = ros2(*args)
-        if ok(result) or time.monotonic() > deadline:
-            return result
-        time.sleep(1.0)
+if MISSING:
+    pytest.skip(MISSING, allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
