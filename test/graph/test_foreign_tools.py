@@ -93,14 +93,15 @@ class RealtimeGraph:
 
 
 def pam_arm_env():
-    """Return this process's environment as ``eval "$(pam-arm env)"`` leaves a shell with it."""
+    """Return (this process's environment as ``eval "$(pam-arm env)"`` leaves a shell with it, the lines' variables)."""
     plain = {k: v for k, v in os.environ.items() if k not in PROFILE_VARIABLES}
-    return {**plain, **tool_environment(plain)}
+    lines = tool_environment(plain)
+    return {**plain, **lines}, lines
 
 
 def test_a_tool_started_from_pam_arm_env_joins_without_stalling_the_nodes(graph, probe):
     rt = RealtimeGraph(graph, probe)
-    reader = subprocess.Popen([sys.executable, str(READER), str(JOINS)], env=pam_arm_env(),
+    reader = subprocess.Popen([sys.executable, str(READER), str(JOINS)], env=pam_arm_env()[0],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert probe.spin_until(lambda: reader.poll() is not None, JOINS_TIMEOUT_S), "the reader's joins did not end"
@@ -122,7 +123,7 @@ def test_ros2_topic_echo_started_from_pam_arm_env_stalls_no_node(ros2, graph, pr
     profile (210, 324 and 1,628 periods lost; up to 5 trips) and 4 of 4 clean ones with it.
     """
     rt = RealtimeGraph(graph, probe)
-    env = {k: v for k, v in pam_arm_env().items() if k in (*PROFILE_VARIABLES, "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    env = pam_arm_env()[1]
     ros2("daemon", "stop", environ=env)
     for i in range(ECHOES):
         echo = ros2("topic", "echo", "--once", "/joint_states", "sensor_msgs/msg/JointState", popen=True, environ=env)

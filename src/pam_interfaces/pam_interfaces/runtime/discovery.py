@@ -65,13 +65,15 @@ import tempfile
 import time
 from typing import Final
 
-__all__ = ["LEASE_S", "PARTICIPANT_IDS", "PROFILE", "PROFILE_VARIABLES", "RESERVE_S", "claim_participant_id",
-           "loopback_only", "participant_profile", "tool_profile", "use_discovery_profile"]
+__all__ = ["LEASE_S", "PARTICIPANT_IDS", "PROFILE", "PROFILE_VARIABLES", "RANGE_VARIABLE", "RESERVE_S",
+           "claim_participant_id", "loopback_only", "participant_profile", "tool_profile", "use_discovery_profile"]
 
 PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
 """The profile: Fast DDS's defaults but user data on UDPv4 127.0.0.1, 30 initial announcements at
 100 ms, then every 0.5 s, a :data:`LEASE_S` lease and a 100 ms writer heartbeat; no participant id
 (Fast DDS chooses)."""
+RANGE_VARIABLE: Final = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+"""The variable of ROS 2's automatic discovery range (rcl reads it at ``rclpy.init``)."""
 LOOPBACK_RANGES: Final = ("LOCALHOST", "OFF")
 """The ``ROS_AUTOMATIC_DISCOVERY_RANGE`` values that keep discovery on this host."""
 PROFILE_VARIABLES: Final = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
@@ -186,7 +188,7 @@ def release_participant_id(domain: int, participant_id: int, pid: int | None = N
 
 def loopback_only(environ: MutableMapping[str, str]) -> bool:
     """Whether ``environ`` keeps discovery on this host: a range in :data:`LOOPBACK_RANGES`, no static peers."""
-    return environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") in LOOPBACK_RANGES and not environ.get("ROS_STATIC_PEERS")
+    return environ.get(RANGE_VARIABLE) in LOOPBACK_RANGES and not environ.get("ROS_STATIC_PEERS")
 
 
 def participant_profile(participant_id: int | None, directory: Path | None = None, loopback: bool = True) -> Path:

@@ -68,6 +68,7 @@ from typing import Any, Final, NamedTuple
 
 from pam_interfaces import topics
 from pam_interfaces.runtime.config_file import default_config_path
+from pam_interfaces.runtime.discovery import RANGE_VARIABLE
 from pam_interfaces.runtime.loop import EXIT_FAILURE, EXIT_INVALID
 from pam_interfaces.runtime.stop_signal import STOP_SIGNALS, StopFlag
 from pam_sim.scenario import load_scenario
@@ -146,7 +147,7 @@ def node_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     already running (measured: 0.49-0.55 s of user CPU for a controller start, 0.37-0.40 s with one thread).
     """
     env = dict(os.environ if base is None else base)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault(RANGE_VARIABLE, "LOCALHOST")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     return env
 
@@ -323,7 +324,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name:<16} pid {proc.pid}", flush=True)
         print(describe_graph(args.mode), flush=True)
         print(f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')} "
-              f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
+              f"{RANGE_VARIABLE}={env[RANGE_VARIABLE]}; "
               + ("stops after the duration" if args.duration else "Ctrl-C to stop"), flush=True)
         return supervise(procs, "sim_node" if args.duration else None, failures, stop)
     except Stopped as stopped:

@@ -17,10 +17,8 @@ from collections.abc import Mapping
 import shlex
 import sys
 
-from pam_interfaces.runtime.discovery import PROFILE_VARIABLES, tool_profile
+from pam_interfaces.runtime.discovery import PROFILE_VARIABLES, RANGE_VARIABLE, tool_profile
 from pam_sim.graph.bringup import node_environment
-
-RANGE_VARIABLE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
 def tool_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
